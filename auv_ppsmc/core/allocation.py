@@ -139,7 +139,8 @@ class Allocator:
             raise ValueError('thrust limits must be lower < 0 < upper for every thruster')
         self.max_thrust = float(max(np.max(self.upper), np.max(-self.lower)))
         self.saturation = saturation
-        self._b_c = (None, None)                    # (b, its C-contiguous copy) for the kernel
+        self._kernel_args = None                    # ((b, pinv, failed), the kernel's arrays)
+        self._one = np.zeros((1, 6))                # allocate_one's input
         self.set_failed(np.zeros(self.n, bool) if failed is None else failed)
 
     @classmethod
@@ -171,11 +172,25 @@ class Allocator:
 
     def allocate_batch(self, tau):
         """:meth:`allocate` for a float64 C-contiguous (B, 6) array: (u (B, n), B u, ratio)."""
-        if self._b_c[0] is not self.b:
-            self._b_c = (self.b, np.ascontiguousarray(self.b, dtype=np.float64))
-        return allocate_batch(tau, np.ascontiguousarray(self.pinv, dtype=np.float64),
-                              self._b_c[1], self.lower, self.upper, self.saturation == 'scale',
-                              np.ascontiguousarray(self.failed, dtype=np.bool_))
+        return allocate_batch(tau, *self._kernel_arrays())
+
+    def allocate_one(self, tau):
+        """:meth:`allocate` for six floats (a node's per-tick path: one numpy assignment and
+        one kernel call): (u (n,), achieved (6,), ratio as a float)."""
+        self._one[0] = tau
+        u, achieved, ratio = allocate_batch(self._one, *self._kernel_arrays())
+        return u[0], achieved[0], float(ratio[0])
+
+    def _kernel_arrays(self):
+        """The kernel's arguments after tau, made once per (b, pinv, failed)."""
+        key = (self.b, self.pinv, self.failed)
+        cached = self._kernel_args
+        if cached is None or any(a is not b for a, b in zip(cached[0], key)):
+            cached = self._kernel_args = (key, (
+                np.ascontiguousarray(self.pinv, dtype=np.float64),
+                np.ascontiguousarray(self.b, dtype=np.float64), self.lower, self.upper,
+                self.saturation == 'scale', np.ascontiguousarray(self.failed, dtype=np.bool_)))
+        return cached[1]
 
     def within_limits(self, u, tolerance=1e-9):
         """Whether thrusts ``u`` (..., n) lie within every thruster's limits (relative

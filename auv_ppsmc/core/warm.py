@@ -22,6 +22,7 @@ def compile_kernels(configurations=CONFIGURATIONS):
     from auv_ppsmc import config
     from auv_ppsmc.core import frames
     from auv_ppsmc.core.allocation import Allocator
+    from auv_ppsmc.core.controllers import make_controller
     from auv_ppsmc.core.simulate import ClosedLoop, simulate
     start = time.perf_counter()
     for names in configurations:
@@ -44,6 +45,11 @@ def compile_kernels(configurations=CONFIGURATIONS):
         frames.jacobian_inv(eta)
         frames.jacobian_dot(eta, nu)
         Allocator.from_settings(settings).allocate(z)
+        law = make_controller(settings, v)
+        if hasattr(law, 'step_packed'):                  # the controller node's per-tick call
+            packed = np.zeros((6, 6))
+            packed[0] = eta
+            law.step_packed(0.0, 0.01, packed, True)
     return time.perf_counter() - start
 
 

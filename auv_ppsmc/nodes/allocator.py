@@ -22,6 +22,7 @@ from std_msgs.msg import Float64, Float64MultiArray, UInt16MultiArray
 
 from auv_ppsmc.core.allocation import Allocator, ThrusterFault
 from auv_ppsmc.core.thrusters import ThrusterBank
+from auv_ppsmc.core.vehicle import ZERO6
 from auv_ppsmc.ros.convert import array_bytes, array_label, pwm_msg, vec6_bytes
 from auv_ppsmc.ros.wire import encode_float64
 from auv_ppsmc.ros.node_util import Diagnostics, run, Watchdog
@@ -42,7 +43,7 @@ class AllocatorNode(GraphNode):
     def __init__(self, **node_kwargs):
         super().__init__('allocator', GROUPS, **node_kwargs)
         self.allocator = Allocator.from_settings(self.settings)
-        self.allocator.allocate(np.zeros(6))                       # warm-up (JIT)
+        self.allocator.allocate_one(ZERO6)                         # warm-up (JIT)
         self.geometry = _geometry(self.settings)
         self.fault = ThrusterFault.from_settings(self.settings)
         self.origin_ns = None            # stamp of the first command: scenario time 0
@@ -117,9 +118,9 @@ class AllocatorNode(GraphNode):
 
     def on_command(self, sample):
         stamp = sample.stamp_ns
-        tau = np.array(sample.values)
+        tau = sample.values
         # real time: a command that waited too long is skipped (a stop never)
-        if np.any(tau) and self.skip_if_late('wrench command', stamp, 'late_commands'):
+        if any(tau) and self.skip_if_late('wrench command', stamp, 'late_commands'):
             return
         self.clear_fault('late')
         self.commanded = True
@@ -140,17 +141,17 @@ class AllocatorNode(GraphNode):
                 self.diag.increment('stale_events')
             self.set_fault('stale', Diagnostics.ERROR, 'wrench command stale: zero thrust')
         self.diag.increment('zero_thrust')
-        self.publish_thrust(np.zeros(6), self.now_ns())
+        self.publish_thrust(ZERO6, self.now_ns())
 
     def publish_thrust(self, tau, stamp_ns):
         stamp_ns = max(int(stamp_ns), self.last_out_ns + 1)          # never back in time
         self.last_out_ns = stamp_ns
-        u, achieved, ratio = self.allocator.allocate(tau)
+        u, achieved, ratio = self.allocator.allocate_one(tau)
         if not math.isfinite(float(u.sum() + achieved.sum())):       # every element finite
             self.diag.increment('nonfinite_output')
             self.set_fault('output', Diagnostics.ERROR, 'non-finite allocation: zero thrust')
-            u, achieved, ratio = self.allocator.allocate(np.zeros(6))
-        self.diag.set_value('saturation', float(ratio))
+            u, achieved, ratio = self.allocator.allocate_one(ZERO6)
+        self.diag.set_value('saturation', ratio)
         self.send('thrust', self.pub_thrust, array_bytes(u, self.label))
         if self.bank is not None:
             self.send('pwm', self.pub_pwm, pwm_msg(self.bank.pulse_widths(u), self.pwm_label))

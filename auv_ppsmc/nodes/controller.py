@@ -24,10 +24,10 @@ from std_msgs.msg import Float64MultiArray
 from auv_ppsmc.config import AXES
 from auv_ppsmc.core import stability
 from auv_ppsmc.core.controllers import make_controller
-from auv_ppsmc.core.vehicle import Vehicle
-from auv_ppsmc.ros import wire
-from auv_ppsmc.ros.convert import (array_bytes, array_label, eta_of, pose_bytes, pose_to_eta,
-                                   vec6_bytes, vec6_of)
+from auv_ppsmc.core.controllers.ppsmc import NONFINITE, VIOLATED
+from auv_ppsmc.core.frames import angles_of_quaternion
+from auv_ppsmc.core.vehicle import Vehicle, ZERO6
+from auv_ppsmc.ros.convert import array_bytes, array_label, pose_to_eta, vec6_bytes
 from auv_ppsmc.ros.node_util import Diagnostics, run, Watchdog
 from auv_ppsmc.ros.graph_node import GraphNode
 from auv_ppsmc.ros.joins import StampJoin
@@ -67,6 +67,16 @@ def controller_check(settings):
     return None
 
 
+def _reference_at(h, eta_d, eta_d_dot, eta_d_ddot):
+    """The reference of a stamp ``h`` s earlier carried to the state's stamp by its own rates,
+    eta_d + eta_d_dot h + eta_d_ddot h^2 / 2 (h <= the grace time), so that the law does not
+    track a reference one period behind (real time; h = 0 in lock-step)."""
+    if h == 0.0:
+        return eta_d, eta_d_dot, eta_d_ddot
+    return (eta_d + h * eta_d_dot + 0.5 * h * h * eta_d_ddot, eta_d_dot + h * eta_d_ddot,
+            eta_d_ddot)
+
+
 def sliding_vector(info):
     """(label, values) of the sliding variables in the law's ``info``."""
     names, parts = [], []
@@ -88,6 +98,7 @@ class ControllerNode(GraphNode):
             read_only=True)).value
         self.origin_ns = int(round(origin * 1e9)) if origin >= 0 else None
         self.law = make_controller(self.settings, Vehicle.nominal(self.settings))
+        self.packed = np.zeros((6, 6)) if hasattr(self.law, 'step_packed') else None
         self._warm_up()
         self.needs_reset = True          # reset(t) at the next tick (first tick, re-entry)
         self.last_restart = np.full(6, -np.inf)   # scenario time of each axis's last restart
@@ -95,7 +106,6 @@ class ControllerNode(GraphNode):
         self.yaw = self.yaw_d = None
         self.latest = {}                 # real time: input -> (stamp, msg)
         self.late_skipped = 0            # real time: late states skipped since the last command
-        self.last_reference = None       # (eta_d, eta_d_dot, eta_d_ddot) the law was last given
         self.commanding = False          # real time: a command since the last stop
         self.last_state_stamp = None     # real time: stamp of the newest complete state
         self.join = None
@@ -117,8 +127,9 @@ class ControllerNode(GraphNode):
         spare.reset(0.0)
         spare.step(0.0, eta, z, (eta, z, z), z)
         self.law.vehicle.earth_acceleration_from_body_force(eta, z)
+        if hasattr(spare, 'step_packed'):
+            spare.step_packed(0.0, 0.01, np.zeros((6, 6)), True)
         pose_to_eta(PoseStamped(), psi_hint=0.0)
-        eta_of(wire.decode_stamped(pose_bytes(eta, 0), 7), psi_hint=0.0)
 
     @property
     def uses_estimate(self):
@@ -157,6 +168,7 @@ class ControllerNode(GraphNode):
                     setattr(self.law, attr, getattr(old, attr))
         else:
             self.needs_reset = True
+        self.packed = np.zeros((6, 6)) if hasattr(self.law, 'step_packed') else None
         self._make_join()
         self._check_stability(settings)
 
@@ -244,51 +256,51 @@ class ControllerNode(GraphNode):
             self.clear_fault('late')
         t = scenario_time(stamp, self.origin_ns, self.dt)
         pose_key, twist_key = self.state_keys
-        eta = eta_of(parts[pose_key], psi_hint=self.yaw)
-        nu = vec6_of(parts[twist_key])
+        pose, reference_pose = parts[pose_key], parts['reference_pose']
+        eta = pose.values[:3] + angles_of_quaternion(*pose.values[3:], psi_hint=self.yaw)
         hint = self.yaw_d if self.yaw_d is not None else eta[5]
-        eta_d = eta_of(parts['reference_pose'], psi_hint=hint)
+        eta_d = reference_pose.values[:3] + angles_of_quaternion(*reference_pose.values[3:],
+                                                                 psi_hint=hint)
         self.yaw, self.yaw_d = eta[5], eta_d[5]
-        reference = (eta_d, vec6_of(parts['reference_twist']),
-                     vec6_of(parts['reference_accel']))
-        if not self.lockstep:
-            reference = self._reference_at(stamp, parts['reference_pose'], reference)
-        self.last_reference = reference
-        if 'estimate' in parts and self.uses_estimate:
-            theta_hat = self.law.vehicle.earth_acceleration_from_body_force(
-                eta, vec6_of(parts['estimate']))
-        else:
-            theta_hat = np.zeros(6)
+        estimate = parts.get('estimate') if self.uses_estimate else None
+        # real time: the reference is usually the previous tick's (the reference node answers
+        # the same state in parallel), carried to the state's stamp by its own rates
+        h = 0.0 if self.lockstep else (stamp - reference_pose.stamp_ns) * 1e-9
         if self.needs_reset:
             self.law.reset(t)
             self.needs_reset = False
             if self.diag.value('ticks', 0):
                 self.diag.increment('resets')      # a transient restart (not the first start)
+        rows = (eta, parts[twist_key].values, eta_d, parts['reference_twist'].values,
+                parts['reference_accel'].values)
+        if self.packed is not None:                # PP-SMC: one kernel call
+            self.packed[:] = rows + ((estimate.values if estimate else ZERO6),)
+            tau, code = self.law.step_packed(t, h, self.packed, estimate is not None)
+            self.report_funnels(t, self.law.packed_info() if code & VIOLATED else None)
+            info = self.law.packed_info if self.analysis_due('sliding') else None
+            self.publish_outputs(stamp, tau, not code & NONFINITE, info)
+            return
+        eta, nu, eta_d, eta_d_dot, eta_d_ddot = (np.array(r) for r in rows)
+        reference = _reference_at(h, eta_d, eta_d_dot, eta_d_ddot)
+        if estimate is not None:
+            theta_hat = self.law.vehicle.earth_acceleration_from_body_force(
+                eta, np.array(estimate.values))
+        else:
+            theta_hat = np.zeros(6)
         tau, info = self.law.step(t, eta, nu, reference, theta_hat)
         self.report_funnels(t, info)
-        self.publish_outputs(stamp, tau, info)
-
-    @staticmethod
-    def _reference_at(stamp, msg, reference):
-        """Real time: the reference of an earlier stamp (usually the previous tick's: the
-        reference node answers the same state in parallel) carried to the state's stamp by its
-        own derivatives, eta_d + eta_d_dot h + eta_d_ddot h^2 / 2 (h <= the stale timeout), so
-        that the law does not track a reference one period behind."""
-        h = (stamp - msg.stamp_ns) * 1e-9
-        if h == 0.0:
-            return reference
-        eta_d, eta_d_dot, eta_d_ddot = reference
-        return (eta_d + h * eta_d_dot + 0.5 * h * h * eta_d_ddot, eta_d_dot + h * eta_d_ddot,
-                eta_d_ddot)
+        tau = np.asarray(tau, float)
+        self.publish_outputs(stamp, tau, np.all(np.isfinite(tau)),
+                             (lambda: info) if self.analysis_due('sliding') else None)
 
     def report_funnels(self, t, info):
-        """Diagnostics of the PP-SMC's funnel violations and restarts (module docstring)."""
-        violation = info.get('violation')
-        if violation is None:
-            return
-        violation = np.asarray(violation, bool).reshape(-1)[:6]
-        gains = self.law.gains
-        if violation.any():
+        """Diagnostics of the PP-SMC's funnel violations and restarts (module docstring);
+        ``info`` None: no violation this tick."""
+        violation = None if info is None else info.get('violation')
+        if violation is not None:
+            violation = np.asarray(violation, bool).reshape(-1)[:6]
+        if violation is not None and violation.any():
+            gains = self.law.gains
             self.diag.increment('funnel_violations')
             restarts = np.asarray(info['restarts']).reshape(-1)[:6]
             self.diag.set_value('restarts', int(restarts.sum()))
@@ -310,20 +322,21 @@ class ControllerNode(GraphNode):
             self.clear_fault('funnel')
             self.funnel_clear_at = None
 
-    def publish_outputs(self, stamp, tau, info):
-        tau = np.asarray(tau, float)
-        if np.all(np.isfinite(tau)):
+    def publish_outputs(self, stamp, tau, finite, info):
+        """Publish the wrench (zero and ERROR if not ``finite``) and, when ``info`` (a callable
+        giving the law's ``info``) is given, the sliding variables."""
+        if finite:
             self.clear_fault('output')
         else:
             self.diag.increment('nonfinite_output')
             self.set_fault('output', Diagnostics.ERROR, 'the law gave a non-finite wrench: 0')
-            tau = np.zeros(6)
+            tau = ZERO6
         self.diag.increment('ticks')
         self.commanding = not self.lockstep
         self.send('wrench_command', self.pub_command, vec6_bytes(tau, stamp))
         self.note_latency(stamp)
-        if self.analysis_due('sliding'):
-            label, values = sliding_vector(info)
+        if info is not None:
+            label, values = sliding_vector(info())
             values = np.where(np.isfinite(values), values, 0.0)
             self.send('sliding', self.pub_sliding, array_bytes(values, label))
         if self.has_fault('dropped'):

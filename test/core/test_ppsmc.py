@@ -1,12 +1,15 @@
 """PP-SMC: Definitions 1-2, S1' = Lambda e_ddot + P1 by finite differences, the law (61)."""
 
+import dataclasses
+
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
 from auv_ppsmc import config
-from auv_ppsmc.core.controllers.ppsmc import (PpsmcGains, error_transformation,
-                                              performance_function, sliding_terms)
+from auv_ppsmc.core.controllers.ppsmc import (NONFINITE, Ppsmc, PpsmcGains, error_transformation,
+                                              performance_function, sliding_terms, VIOLATED)
+from auv_ppsmc.core.vehicle import Vehicle
 
 SETTINGS = config.load_settings()
 GAINS = PpsmcGains.from_settings(SETTINGS)
@@ -78,3 +81,42 @@ def test_barrier_guard_keeps_gains_finite_outside_the_funnel(t, e, e_dot):
     for key in ('h_a', 'h_b', 's1', 'lam', 'p1'):
         assert np.all(np.isfinite(terms[key])), key
     assert np.all(terms['h_a'] > 0) and np.all(terms['h_b'] > 0)
+
+
+SAMPLES = st.lists(st.floats(-3.0, 3.0), min_size=36, max_size=36).map(
+    lambda v: np.array(v).reshape(6, 6))
+
+
+@settings(max_examples=60, deadline=None)
+@given(steps=st.lists(st.tuples(SAMPLES, st.sampled_from([0.0, 0.01, 0.013]), st.booleans()),
+                      min_size=1, max_size=6),
+       restart=st.booleans())
+def test_step_packed_is_step_with_the_nodes_conversions(steps, restart):
+    """The controller node's one-call path (reference carried h s ahead, theta_hat from a body
+    force, origins kept) gives step's wrench bit for bit and the same info, over a sequence
+    with funnel violations and restarts (errors of up to 6 m / rad leave the funnels)."""
+    gains = dataclasses.replace(GAINS, restart_on_violation=restart)
+    vehicle = Vehicle.nominal(SETTINGS)
+    packed, general = Ppsmc(gains, vehicle), Ppsmc(gains, vehicle)
+    packed.reset(0.5)
+    general.reset(0.5)
+    for k, (x, h, use_force) in enumerate(steps):
+        t = 0.6 + 0.37 * k
+        eta, nu, eta_d, eta_d_dot, eta_d_ddot, force = (r.copy() for r in x)
+        tau, code = packed.step_packed(t, h, x, use_force)
+        theta_hat = (vehicle.earth_acceleration_from_body_force(eta, force) if use_force
+                     else np.zeros(6))
+        if h:
+            eta_d, eta_d_dot = (eta_d + h * eta_d_dot + 0.5 * h * h * eta_d_ddot,
+                                eta_d_dot + h * eta_d_ddot)
+        tau_ref, info_ref = general.step(t, eta, nu, (eta_d, eta_d_dot, eta_d_ddot), theta_hat)
+        assert tau.tobytes() == tau_ref.tobytes()
+        assert bool(code & VIOLATED) == bool(info_ref['violation'].any())
+        assert not code & NONFINITE
+        info = packed.packed_info()
+        assert info.keys() == info_ref.keys()
+        for key, value in info_ref.items():
+            np.testing.assert_array_equal(info[key], value, err_msg=key)
+        np.testing.assert_array_equal(packed.restarts, general.restarts)
+        np.testing.assert_array_equal(np.broadcast_to(packed.t0, (1, 6)),
+                                      np.broadcast_to(general.t0, (1, 6)))

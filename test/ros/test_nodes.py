@@ -390,15 +390,27 @@ def test_controller_lockstep_join_survives_a_live_observer_switch(harness):
 
 
 def test_controller_carries_an_earlier_reference_to_the_state_stamp():
-    """Real time: a reference stamped 10 ms before the state is moved along its own two
-    derivatives (exact for a quadratic eta_d); one of the same stamp is left as it is."""
-    from auv_ppsmc.ros import convert, wire
+    """Real time: a reference stamped h = 10 ms before the state is moved along its own two
+    derivatives (exact for a quadratic eta_d); h = 0 leaves it as it is; the PP-SMC's one-call
+    path (``step_packed``) applies the same carry."""
+    from auv_ppsmc import config
+    from auv_ppsmc.core.controllers import make_controller
+    from auv_ppsmc.core.vehicle import Vehicle
+    from auv_ppsmc.nodes.controller import _reference_at
     eta_d, rate, accel = np.array([1.0, 2, 3, 0.1, 0.2, 0.3]), np.arange(6.0), np.full(6, 2.0)
-    msg = wire.decode_stamped(convert.pose_bytes(eta_d, 1_000_000_000), 7)
-    moved = ControllerNode._reference_at(1_010_000_000, msg, (eta_d, rate, accel))
     h = 0.01
+    moved = _reference_at(h, eta_d, rate, accel)
     np.testing.assert_allclose(moved[0], eta_d + rate * h + accel * h * h / 2, rtol=1e-15)
     np.testing.assert_allclose(moved[1], rate + accel * h, rtol=1e-15)
     np.testing.assert_array_equal(moved[2], accel)
-    same = ControllerNode._reference_at(1_000_000_000, msg, (eta_d, rate, accel))
+    same = _reference_at(0.0, eta_d, rate, accel)
     assert same[0] is eta_d and same[1] is rate
+    settings = config.load_settings()
+    packed_law, law = (make_controller(settings, Vehicle.nominal(settings)) for _ in range(2))
+    eta, nu = eta_d + 0.05, np.full(6, 0.1)
+    packed_law.reset(0.0)
+    law.reset(0.0)
+    tau, _ = packed_law.step_packed(1.0, h, np.array([eta, nu, eta_d, rate, accel,
+                                                      np.zeros(6)]), False)
+    expected, _ = law.step(1.0, eta, nu, moved, np.zeros(6))
+    assert tau.tobytes() == expected.tobytes()

@@ -24,9 +24,10 @@ import numpy as np
 
 from auv_ppsmc.core._jit import as_batch, as_flat, njit, rows, unflat
 from auv_ppsmc.core._settings import from_group
-from auv_ppsmc.core.frames import row6, store6, tracking_errors, tup6
+from auv_ppsmc.core.frames import (angle_terms, earth_rates_of, rotation, row6, store6,
+                                   tracking_errors, tup6)
 from auv_ppsmc.core.observer import sgn
-from auv_ppsmc.core.vehicle import body_wrench
+from auv_ppsmc.core.vehicle import body_wrench, M_INV, mat6_vec
 
 _MIN_BARRIER = 1e-9
 #: Largest |tau_i| (N, N m) the law outputs: a wrench beyond it is scaled down along its own
@@ -243,6 +244,66 @@ def ppsmc_step_batch(t, t0, restart, eta, nu, eta_d, eta_d_dot, eta_d_ddot, thet
     return tau, out
 
 
+#: Rows of the packed one-sample input of :meth:`Ppsmc.step_packed` (a (6, 6) array): the pose,
+#: the body velocity, the reference and its two rates, the disturbance estimate as a body force.
+PACKED = rows('PpsmcPackedRow', 'eta nu eta_d eta_d_dot eta_d_ddot force')
+#: Bits of :func:`ppsmc_step_packed`'s return code.
+NONFINITE, VIOLATED = 1, 2
+
+
+@njit
+def ppsmc_step_packed(t, h, t0_scalar, uniform, t0, restart, x, use_force, g, scalars, model,
+                      restarts, violation, out, tau):
+    """:func:`ppsmc_step_batch` for one sample packed in ``x`` (rows :data:`PACKED`), with the
+    node's per-tick steps in the same call: the reference carried ``h`` s ahead by its own rates
+    (eta_d + eta_d_dot h + eta_d_ddot h^2 / 2, as the controller node's ``_reference_at``), the
+    estimate theta_hat = J M^-1 f of the body force (as
+    ``Vehicle.earth_acceleration_from_body_force``; zero without ``use_force``), and the time
+    origins ``t0`` (1, 6) filled from ``t0_scalar`` when ``uniform``. Writes ``tau`` (1, 6) and
+    the sliding terms ``out`` (ROW, 1, 6); returns NONFINITE | VIOLATED bits."""
+    if uniform:
+        for i in range(6):
+            t0[0, i] = t0_scalar
+    eta, nu = row6(x, PACKED.eta), row6(x, PACKED.nu)
+    eta_d, eta_d_dot = row6(x, PACKED.eta_d), row6(x, PACKED.eta_d_dot)
+    eta_d_ddot = row6(x, PACKED.eta_d_ddot)
+    if h != 0.0:
+        eta_d = (eta_d[0] + h * eta_d_dot[0] + 0.5 * h * h * eta_d_ddot[0],
+                 eta_d[1] + h * eta_d_dot[1] + 0.5 * h * h * eta_d_ddot[1],
+                 eta_d[2] + h * eta_d_dot[2] + 0.5 * h * h * eta_d_ddot[2],
+                 eta_d[3] + h * eta_d_dot[3] + 0.5 * h * h * eta_d_ddot[3],
+                 eta_d[4] + h * eta_d_dot[4] + 0.5 * h * h * eta_d_ddot[4],
+                 eta_d[5] + h * eta_d_dot[5] + 0.5 * h * h * eta_d_ddot[5])
+        eta_d_dot = (eta_d_dot[0] + h * eta_d_ddot[0], eta_d_dot[1] + h * eta_d_ddot[1],
+                     eta_d_dot[2] + h * eta_d_ddot[2], eta_d_dot[3] + h * eta_d_ddot[3],
+                     eta_d_dot[4] + h * eta_d_ddot[4], eta_d_dot[5] + h * eta_d_ddot[5])
+    if use_force:
+        a = angle_terms(eta)
+        theta_hat = earth_rates_of(a, rotation(a), mat6_vec(model, M_INV, row6(x, PACKED.force)))
+    else:
+        theta_hat = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    e, e_dot, a, r = tracking_errors(eta, nu, eta_d, eta_d_dot)
+    accel = np.empty(6)
+    for i in range(6):
+        accel[i] = restarting_command_axis(t, t0, restart, e[i], e_dot[i], eta_d_ddot[i],
+                                           theta_hat[i], g, i, scalars, out, 0, restarts,
+                                           violation)
+    store6(tau, 0, body_wrench(model, a, r, nu, tup6(accel)))        # tau = J^T tau_eta
+    peak = 0.0
+    for i in range(6):
+        peak = max(peak, abs(tau[0, i]))
+    if peak > TAU_BOUND:                                               # see TAU_BOUND
+        for i in range(6):
+            tau[0, i] *= TAU_BOUND / peak
+    code = 0
+    for i in range(6):
+        if not np.isfinite(tau[0, i]):
+            code |= NONFINITE
+        if violation[0, i]:
+            code |= VIOLATED
+    return code
+
+
 # --- public functions -------------------------------------------------------------------------
 def error_transformation(t, t_c):
     """phi(t), phi'(t), phi''(t) of Definition 1 (eq. 19): t^3 / ((T_c - t)^3 + t^3), 1 after."""
@@ -356,6 +417,8 @@ class Ppsmc:
         self.restarts = None             # (B, 6) restart counts (allocated at the first step)
         self._t0_array = (None, None)    # (scalar origin, batch size) -> its (B, 6) array
         self._tables = (None, None, None, None)
+        self._packed = None              # step_packed's work arrays
+        self._packed_step = None         # (t, t0) of the last step_packed
 
     def reset(self, t0=0.0):
         """Restart the error transformation (and so the funnels) of every axis from time
@@ -438,6 +501,41 @@ class Ppsmc:
                                     eta_d, eta_d_dot, eta_d_ddot, theta_hat, g, scalars,
                                     self.vehicle.model, restarts, violation)  # tau = J^T tau_eta
         return tau, (out, t0, violation, self._keep_origins(t0, violation))
+
+    def step_packed(self, t, h, x, use_force):
+        """:meth:`step` for one sample packed in ``x`` ((6, 6) float64, rows :data:`PACKED`),
+        the reference carried ``h`` s ahead and theta_hat from the body force row (with
+        ``use_force``), in one kernel call (the controller node's per-tick path): (tau (6,),
+        NONFINITE | VIOLATED bits). :meth:`packed_info` gives this step's ``info``."""
+        g, scalars = self._gain_tables()
+        uniform = not isinstance(self.t0, np.ndarray)
+        if self.restarts is None or self.restarts.shape != (1, 6):
+            self.restarts = np.zeros((1, 6), np.int64)
+        work = self._packed
+        if work is None:
+            work = self._packed = (np.empty((1, 6)), np.zeros((1, 6), bool),
+                                   np.empty((_N_ROWS, 1, 6)), np.empty((1, 6)))
+        scratch, violation, out, tau = work
+        if uniform:
+            t0, t0_scalar = scratch, float(self.t0)
+        else:
+            if self.t0.shape != (1, 6):
+                self.t0 = np.array(np.broadcast_to(self.t0, (1, 6)))
+            t0, t0_scalar = self.t0, 0.0
+        restart = self.gains.restart_on_violation
+        code = ppsmc_step_packed(float(t), float(h), t0_scalar, uniform, t0, restart, x,
+                                 bool(use_force), g, scalars, self.vehicle.model, self.restarts,
+                                 violation, out, tau)
+        if uniform and restart and code & VIOLATED:
+            self.t0 = t0.copy()                                   # some axis restarted
+        self._packed_step = (t, t0)
+        return tau[0], code
+
+    def packed_info(self):
+        """The ``info`` of :meth:`step` for the last :meth:`step_packed`."""
+        t, t0 = self._packed_step
+        _, violation, out, _ = self._packed
+        return self._finish(out, (), t, t0, violation.copy(), not isinstance(self.t0, np.ndarray))
 
     def step_batch(self, t, eta, nu, eta_d, eta_d_dot, eta_d_ddot, theta_hat):
         """:meth:`step` for float64 C-contiguous (B, 6) arrays, without building ``info``:
