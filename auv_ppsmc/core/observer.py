@@ -36,6 +36,9 @@ import numpy as np
 
 from auv_ppsmc.core._jit import as_batch, njit, rows
 from auv_ppsmc.core._settings import from_group
+from auv_ppsmc.core.frames import (angle_terms, earth_rates_of, jacobian_inv_times, rotation,
+                                   row6, store6)
+from auv_ppsmc.core.vehicle import M, mat6_vec, nominal_earth_acceleration
 
 
 @njit
@@ -152,6 +155,38 @@ def observer_step_batch(state, eta_dot_prev, eta_dot, f0_start, f0_end, n, h, ga
     return out
 
 
+#: Rows of the packed input of :meth:`Aftsmdo.step_measured` (a (5, 6) array): the previous
+#: tick's measured pose and velocity, this tick's, and the wrench applied in between.
+MEASURED = rows('ObserverMeasuredRow', 'eta0 nu0 eta nu tau')
+
+
+@njit
+def observer_step_measured(x, model, state, eta_dot_prev, n, h, gains, decay_phi, decay_delta,
+                           eta_dot, force):
+    """:func:`observer_step_batch` for one sample from the measured states ``x`` (rows
+    :data:`MEASURED`), with the observer node's per-tick steps in the same call: eta_dot =
+    J(eta) nu (eq. 1), f0 at both ends of the tick under the same wrench (eq. 22), and
+    Theta_hat as the body force M J^-1 Theta_hat. Writes ``eta_dot`` and ``force`` (1, 6);
+    returns (the kernel's (9, 1, 6), whether it and the force are finite)."""
+    a0, a = angle_terms(row6(x, MEASURED.eta0)), angle_terms(row6(x, MEASURED.eta))
+    r = rotation(a)
+    nu, tau = row6(x, MEASURED.nu), row6(x, MEASURED.tau)
+    store6(eta_dot, 0, earth_rates_of(a, r, nu))
+    f0_start, f0_end = np.empty((1, 6)), np.empty((1, 6))
+    store6(f0_start, 0, nominal_earth_acceleration(model, a0, rotation(a0),
+                                                   row6(x, MEASURED.nu0), tau))
+    store6(f0_end, 0, nominal_earth_acceleration(model, a, r, nu, tau))
+    out = observer_step_batch(state, eta_dot_prev, eta_dot, f0_start, f0_end, n, h, gains,
+                              decay_phi, decay_delta)
+    store6(force, 0, mat6_vec(model, M, jacobian_inv_times(a, r, row6(out[THETA_HAT], 0))))
+    finite = True
+    for i in range(6):
+        finite = finite and np.isfinite(force[0, i])
+        for k in range(9):
+            finite = finite and np.isfinite(out[k, 0, i])
+    return out, finite
+
+
 class Aftsmdo:
     """The observer; ``reset`` then ``step`` once per control tick."""
 
@@ -238,6 +273,24 @@ class Aftsmdo:
         theta_hat = self._advance(dt, eta_dot_b, prev, f0_s, f0_e, batch)
         self._eta_dot = np.array(eta_dot, dtype=float)
         return theta_hat
+
+    def step_measured(self, dt, x, model):
+        """:meth:`step` from the measured states packed in ``x`` ((5, 6) float64, rows
+        :data:`MEASURED`) of one sample, eta_dot and f0 computed in the same kernel call
+        (``model``: the nominal vehicle's table): (Theta_hat (6,), Theta_hat as the body force
+        M J^-1 Theta_hat (6,), this tick's eta_dot (6,), whether all of it is finite)."""
+        n, h, decay_phi, decay_delta = self._sub_steps(dt)
+        eta_dot, force = np.empty((1, 6)), np.empty((1, 6))
+        packed, finite = observer_step_measured(
+            x, model, self._packed_state((), 1), self._eta_dot.reshape(1, 6), n, h,
+            self._gain_vector(), decay_phi, decay_delta, eta_dot, force)
+        views = tuple(packed.reshape(9, 6))
+        st = self.state
+        (st.eta2_hat, st.upsilon, st.f, st.varpi, st.phi_eq, st.delta_hat, st.s1,
+         st.mu1) = views[:8]
+        self._packed = (packed, views)
+        self._eta_dot = eta_dot[0]
+        return views[THETA_HAT], force[0], eta_dot[0], finite
 
     def step_batch(self, dt, eta_dot, f0_start, f0_end):
         """:meth:`step` for float64 C-contiguous (B, 6) arrays of the state's own batch (the

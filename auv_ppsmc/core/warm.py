@@ -23,6 +23,7 @@ def compile_kernels(configurations=CONFIGURATIONS):
     from auv_ppsmc.core import frames
     from auv_ppsmc.core.allocation import Allocator
     from auv_ppsmc.core.controllers import make_controller
+    from auv_ppsmc.core.observer import Aftsmdo, ObserverGains
     from auv_ppsmc.core.simulate import ClosedLoop, simulate
     start = time.perf_counter()
     for names in configurations:
@@ -45,6 +46,9 @@ def compile_kernels(configurations=CONFIGURATIONS):
         frames.jacobian_inv(eta)
         frames.jacobian_dot(eta, nu)
         Allocator.from_settings(settings).allocate(z)
+        observer = Aftsmdo(ObserverGains.from_settings(settings))
+        observer.reset(z)
+        observer.step_measured(0.01, np.zeros((5, 6)), v.model)    # the observer node's call
         law = make_controller(settings, v)
         if hasattr(law, 'step_packed'):                  # the controller node's per-tick call
             packed = np.zeros((6, 6))

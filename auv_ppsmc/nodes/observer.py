@@ -56,6 +56,7 @@ class ObserverNode(GraphNode):
         self._warm_up()
         self.prev = None                 # (stamp, eta, nu) of the last state (estimated)
         self.prev_eta_dot = None         # its eta_dot
+        self.measured = np.zeros((5, 6))  # real time: Aftsmdo.step_measured's input
         self.yaw = None
         self.join = StampJoin(('pose', 'twist'))
         self.waiting = deque()           # lock-step: states waiting for the wrench of k-1
@@ -80,6 +81,7 @@ class ObserverNode(GraphNode):
         f0 = self.nominal.nominal_earth_acceleration(z, z, z)
         spare.step(self.dt, np.einsum('...ij,...j->...i', frames.jacobian(z), z), f0, f0)
         self.nominal.body_force_from_earth_acceleration(z, z)
+        spare.step_measured(self.dt, np.zeros((5, 6)), self.nominal.model)
         pose_to_eta(eta_to_pose(z, 0), psi_hint=0.0)
         if self.estimator.enabled:
             est = StateEstimator(self.estimator.gains, self.nominal, self.dt)
@@ -195,6 +197,15 @@ class ObserverNode(GraphNode):
 
     def _process(self, state, tau):
         stamp, eta_m, nu_m = state
+        dt = self._one_call(stamp, tau)
+        if dt:                                 # real time, one period: one kernel call
+            self.measured[:] = (self.prev[1], self.prev[2], eta_m, nu_m, tau)
+            _, force, eta_dot, finite = self.observer.step_measured(
+                dt, self.measured, self.nominal.model)
+            self.prev = state
+            self.prev_eta_dot = eta_dot
+            self._publish(stamp, None, None, force, finite)
+            return
         eta, nu, eta_dot = self._estimate(eta_m, nu_m, tau)
         state = (stamp, eta, nu)
         if self.prev is None or tau is None:
@@ -217,13 +228,27 @@ class ObserverNode(GraphNode):
         self.prev = state
         self.prev_eta_dot = eta_dot
         force = self.nominal.body_force_from_earth_acceleration(eta, theta_hat)
-        vector = self.observer.state.as_vector()
-        if not (np.all(np.isfinite(force)) and np.all(np.isfinite(vector))):
+        finite = np.all(np.isfinite(force)) and np.all(np.isfinite(
+            self.observer.state.as_vector()))
+        self._publish(stamp, eta, nu, force, finite)
+
+    def _one_call(self, stamp, tau):
+        """The tick's length if this state takes :meth:`Aftsmdo.step_measured` (real time, no
+        estimator, a wrench and a state about one period back), else None; lock-step keeps
+        ``simulate``'s own steps."""
+        if self.lockstep or self.estimator.enabled or self.prev is None or tau is None:
+            return None
+        dt = tick_dt(stamp, self.prev[0], self.dt)
+        return dt if max(1, int(round(dt / self.dt))) == 1 else None
+
+    def _publish(self, stamp, eta, nu, force, finite):
+        """Publish the estimate (and the estimated state): a non-finite one resets the
+        observer and publishes zero."""
+        if not finite:
             self.diag.increment('nonfinite_output')
             self.set_fault('output', Diagnostics.ERROR, 'non-finite estimate: observer reset')
-            self.observer.reset(eta_dot)
+            self.observer.reset(self.prev_eta_dot)
             force = np.zeros(6)
-            vector = self.observer.state.as_vector()
         else:
             self.clear_fault('output')
         self.diag.increment('ticks')
@@ -238,7 +263,8 @@ class ObserverNode(GraphNode):
         self.send('estimate', self.pub_estimate, vec6_bytes(force, stamp))
         self.note_latency(stamp)
         if self.analysis_due('observer_state'):
-            self.send('observer_state', self.pub_state, array_bytes(vector, STATE_LABEL))
+            self.send('observer_state', self.pub_state,
+                      array_bytes(self.observer.state.as_vector(), STATE_LABEL))
         if self.has_fault('dropped'):
             self.refresh_status()
 

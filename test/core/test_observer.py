@@ -53,3 +53,40 @@ def test_adaptive_gain_bounded_with_paper_l0_at_10ms():
     errs = run_observer(s, duration=5.0)
     assert np.all(np.isfinite(errs))
     assert np.all(np.max(errs[-100:], axis=0) < BOUND)
+
+
+def test_step_measured_is_step_with_the_nodes_conversions():
+    """The observer node's real-time one-call path (eta_dot = J nu and f0 in the kernel, the
+    estimate as a body force) follows step fed by the Python conversions over 300 ticks of
+    varying length, to rounding (J nu is summed in another order than J's product)."""
+    from auv_ppsmc.core import frames
+    from auv_ppsmc.core.vehicle import Vehicle
+    settings = config.load_settings()
+    vehicle = Vehicle.nominal(settings)
+    gains = ObserverGains.from_settings(settings)
+    rng = np.random.default_rng(7)
+    one_call, general = Aftsmdo(gains), Aftsmdo(gains)
+    eta, nu = np.array([0.0, 0, 0, 0.1, 0.05, 0.3]), np.array([0.5, 0.1, 0, 0, 0, 0.05])
+    eta_dot = np.einsum('ij,j->i', frames.jacobian(eta), nu)
+    one_call.reset(eta_dot)
+    general.reset(eta_dot)
+    worst = 0.0
+    for k in range(300):
+        dt = 0.01 + rng.uniform(-5e-4, 5e-4)
+        tau = 20 * np.sin(0.1 * k + np.arange(6))
+        eta1, nu1 = eta + dt * eta_dot, nu + rng.normal(0, 0.01, 6)
+        x = np.array([eta, nu, eta1, nu1, tau])
+        theta, force, eta_dot1, finite = one_call.step_measured(dt, x, vehicle.model)
+        eta_dot_ref = np.einsum('ij,j->i', frames.jacobian(eta1), nu1)
+        theta_ref = general.step(dt, eta_dot_ref,
+                                 vehicle.nominal_earth_acceleration(eta, nu, tau),
+                                 vehicle.nominal_earth_acceleration(eta1, nu1, tau))
+        assert finite
+        np.testing.assert_allclose(eta_dot1, eta_dot_ref, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(force, vehicle.body_force_from_earth_acceleration(
+            eta1, theta_ref), rtol=1e-9, atol=1e-9)
+        worst = max(worst, float(np.max(np.abs(theta - theta_ref))))
+        eta, nu, eta_dot = eta1, nu1, eta_dot1
+    assert worst < 1e-9
+    np.testing.assert_allclose(one_call.state.as_vector(), general.state.as_vector(),
+                               rtol=1e-9, atol=1e-9)
