@@ -17,7 +17,7 @@ prints one line and exits with code 2.
 import argparse
 import sys
 import time
-from typing import Dict, Iterable, List, Optional, Sequence
+from typing import Callable, Dict, Iterable, List, Optional, Sequence
 
 import rclpy
 from rclpy.duration import Duration
@@ -71,18 +71,25 @@ def _wait_until(deadline: float, context, executor=None) -> bool:
     return False
 
 
-def wait_for_subscribers(publishers, timeout: float, context, executor=None) -> bool:
-    """Wait up to ``timeout`` s until every publisher has a matched subscription.
+def wait_for_subscribers(publishers, timeout: float, context, executor=None,
+                         ready: Optional[Callable[[], bool]] = None) -> bool:
+    """Wait up to ``timeout`` s until every publisher has a matched subscription (and
+    ``ready()``, when given, is true).
 
-    A publisher sees its subscriber before the subscriber sees the publisher; a message sent in
-    between is only repaired by a later heartbeat (seconds), so after the match this waits
-    ``MATCH_SETTLE`` more seconds for discovery to finish on the subscribers' side too.
+    DDS matches the two sides apart: a publisher can see its subscriber before the subscriber
+    sees the publisher, and a volatile subscriber may never get what was sent in between. With
+    ``ready`` (the subscribers' side of the match, e.g. ``get_publisher_count()`` of
+    subscriptions in the same process) the wait covers both sides; without it (subscribers in
+    other processes, which a publisher cannot see) it waits ``MATCH_SETTLE`` s more.
     """
     deadline = time.monotonic() + timeout
-    while not all(p.get_subscription_count() > 0 for p in publishers):
+    while not (all(p.get_subscription_count() > 0 for p in publishers)
+               and (ready is None or ready())):
         if time.monotonic() >= deadline or not context.ok():
             return False
         _wait_until(min(deadline, time.monotonic() + MAX_SLEEP), context, executor)
+    if ready is not None:
+        return context.ok()
     return _wait_until(time.monotonic() + MATCH_SETTLE, context, executor)
 
 
@@ -103,7 +110,8 @@ def _create_publishers(node, reader: BagReader, selected: Sequence[str]) -> Dict
 
 def replay(bag_dir, node, topics=None, rate: float = 1.0, publish_clock: bool = True,
            start_offset: float = 0.0, *, skip_topics: Sequence[str] = DEFAULT_SKIP,
-           executor=None, wait_for_subscribers_sec: float = 0.0) -> Dict[str, int]:
+           executor=None, wait_for_subscribers_sec: float = 0.0,
+           ready: Optional[Callable[[], bool]] = None) -> Dict[str, int]:
     """Republish a bag's messages through ``node``; return the count published per topic.
 
     ``topics``: names to replay (default: all but ``skip_topics``). ``rate``: speed factor
@@ -111,7 +119,8 @@ def replay(bag_dir, node, topics=None, rate: float = 1.0, publish_clock: bool = 
     ``publish_clock``: publish ``/clock`` from the log times when ``/clock`` itself is not
     replayed (counted under ``'/clock'``). ``executor``: spun while waiting (for subscribers
     in the same process), else the wait sleeps. ``wait_for_subscribers_sec``: wait up to this
-    long for every publisher to match a subscriber before starting. Stops early, returning
+    long for every publisher to match a subscriber before starting, and with ``ready`` for it
+    to return true (see :func:`wait_for_subscribers`). Stops early, returning
     what was published, when the node's context shuts down. Raises :class:`BagError` for a
     missing or malformed bag.
     """
@@ -129,7 +138,7 @@ def replay(bag_dir, node, topics=None, rate: float = 1.0, publish_clock: bool = 
         counts[CLOCK_TOPIC] = 0
     everyone = list(publishers.values()) + ([clock_pub] if clock_pub else [])
     if wait_for_subscribers_sec > 0:
-        wait_for_subscribers(everyone, wait_for_subscribers_sec, node.context, executor)
+        wait_for_subscribers(everyone, wait_for_subscribers_sec, node.context, executor, ready)
     _play(reader, selected, publishers, clock_pub, counts, node.context, executor,
           rate, int(round(start_offset * 1e9)))
     return counts

@@ -58,6 +58,13 @@ class Listener:
         self.logs = []
         self.node.create_subscription(Log, '/rosout', lambda m: self.logs.append(m.msg), QOS)
 
+    def matched(self, *topics):
+        """A callable: whether the subscriptions of ``topics`` have matched a publisher (the
+        readers' side of the match)."""
+        subs = [s for s in self.node.subscriptions if s.topic_name in topics]
+        assert len(subs) == len(topics)
+        return lambda: all(s.get_publisher_count() > 0 for s in subs)
+
 
 @pytest.fixture
 def setup(ros_context, tmp_path):
@@ -136,7 +143,8 @@ def per_topic(items):
 def test_replay_bytes_order_timing_and_clock(setup, monkeypatch):
     bag_dir, expected, executor, listener, player = setup
     published, deadlines = spy_publish_times(player), spy_deadlines(monkeypatch)
-    counts = replay(bag_dir, player, executor=executor, wait_for_subscribers_sec=10)
+    counts = replay(bag_dir, player, executor=executor, wait_for_subscribers_sec=10,
+                    ready=listener.matched('/auv/pose', '/auv/tau', '/clock'))
     drain(executor, lambda: len(listener.received) >= 2 * N and len(listener.clock) >= 2 * N)
     assert counts == {'/auv/pose': N, '/auv/tau': N, '/clock': 2 * N}
     # DDS orders each topic; across topics the executor may swap two messages ready at once.
@@ -151,7 +159,8 @@ def test_replay_rate_offset_and_topic_selection(setup, monkeypatch):
     bag_dir, expected, executor, listener, player = setup
     published, deadlines = spy_publish_times(player), spy_deadlines(monkeypatch)
     counts = replay(bag_dir, player, topics=['/auv/pose'], rate=2.0, start_offset=0.5,
-                    executor=executor, wait_for_subscribers_sec=10)
+                    executor=executor, wait_for_subscribers_sec=10,
+                    ready=listener.matched('/auv/pose', '/clock'))
     drain(executor, lambda: len(listener.received) >= 25, 0.3)
     poses = [d for t, d, _ in expected if t == '/auv/pose'][25:]  # 0.5 s = 25 poses
     assert counts == {'/auv/pose': 25, '/clock': 25}
@@ -165,7 +174,8 @@ def test_replay_rate_offset_and_topic_selection(setup, monkeypatch):
 def test_replay_without_clock_and_with_rosout(setup):
     bag_dir, _, executor, listener, player = setup
     counts = replay(bag_dir, player, topics=['/rosout', '/auv/tau'], publish_clock=False,
-                    rate=5.0, executor=executor, wait_for_subscribers_sec=10)
+                    rate=5.0, executor=executor, wait_for_subscribers_sec=10,
+                    ready=listener.matched('/rosout', '/auv/tau'))
     drain(executor, lambda: 'recorded log' in listener.logs, seconds=0.3)
     assert counts == {'/rosout': 1, '/auv/tau': N}
     assert listener.clock == []
