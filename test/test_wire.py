@@ -206,6 +206,31 @@ def test_a_truncated_message_raises_wire_error(cls, frame, cut):
         wire.decode_stamped(data[:cut], n)
 
 
+@given(messages=st.lists(st.tuples(st.sampled_from(['map_ned', 'base_link_frd', 'm', '']),
+                                   st.booleans(), st.integers(0, 200)), min_size=1, max_size=8))
+def test_a_stamped_decoder_equals_decode_stamped_message_for_message(messages):
+    """A subscription's decoder (the last frame's layout kept) returns what decode_stamped
+    returns, or raises WireError where it does, over a stream whose frames, byte order and
+    length change from one message to the next."""
+    decode = wire.stamped_decoder(7)
+    for k, (frame, big, cut) in enumerate(messages):
+        data = serialize_message(stamped(PoseStamped, k, 2 * k, frame, [0.5 + k] * 7))
+        if big:
+            body = struct.pack(f'>iII{len(frame) + 1}s', k, 2 * k, len(frame) + 1,
+                               frame.encode() + b'\x00')
+            body += b'\x00' * ((-len(body)) % 8) + struct.pack('>7d', *[0.5 + k] * 7)
+            data = b'\x00\x00\x00\x00' + body
+        if cut % 3 == 0:                                    # a third of them cut short
+            data = data[:cut % len(data)]
+        try:
+            expected = wire.decode_stamped(data, 7)
+        except wire.WireError:
+            with pytest.raises(wire.WireError):
+                decode(data)
+            continue
+        assert decode(data) == expected
+
+
 def test_big_endian_bytes_decode_too():
     """A big-endian writer (CDR allows either): the same numbers."""
     body = struct.pack('>iII2s2x7d', 5, 6, 2, b'm\x00', *[math.pi] * 7)

@@ -318,12 +318,13 @@ class GraphNode(Node):
         of a Float64MultiArray, the float of a Float64."""
         received = f'received.{key}'
         count = wire.STAMPED_VALUES.get(msg_type)
+        decode = wire.stamped_decoder(count) if count is not None else None
         pose = msg_type is PoseStamped
         diag, validator, now_ns = self.diag, self.validator, self.now_ns
 
         def check(data):
             if count is not None:
-                sample = wire.decode_stamped(data, count)
+                sample = decode(data)
                 return sample, validator.check_sample(key, sample, now_ns(), pose)
             if msg_type is Float64MultiArray:
                 sample = wire.decode_array(data)

@@ -8,7 +8,8 @@ Out: bytes that ``Publisher.publish`` sends unchanged: the message
 
 Types (the topic contract's per-tick types):
 
-* ``PoseStamped``: :func:`encode_pose` / :func:`decode_stamped` with 7 values
+* ``PoseStamped``: :func:`encode_pose` / :func:`decode_stamped` (:func:`stamped_decoder` for a
+  stream of them) with 7 values
   (position x y z, orientation x y z w);
 * ``TwistStamped``, ``AccelStamped``, ``WrenchStamped`` (a header and two Vector3):
   :func:`encode_vector6` / :func:`decode_stamped` with 6 values;
@@ -100,6 +101,31 @@ def decode_stamped(data, n):
     except (struct.error, IndexError, UnicodeDecodeError) as exc:
         raise WireError(f'malformed message ({exc})') from None
     return Sample(sec * _NS + nanosec, sec, nanosec, frame, values)
+
+
+def stamped_decoder(n):
+    """A function equal to ``decode_stamped(data, n)`` (the same Sample, the same WireError)
+    that keeps the layout of the last frame it met: a little-endian message with the same
+    frame as the one before is read in one ``unpack_from`` (a subscription's per-message path)."""
+    last = [None, None, None]             # struct, frame bytes with its NUL, frame str
+
+    def decode(data):
+        fmt, name, frame = last
+        if fmt is not None and data[:2] == b'\x00\x01':
+            try:
+                fields = fmt.unpack_from(data)
+            except struct.error:
+                fields = None
+            if fields is not None and fields[3] == name and fields[2] == len(name):
+                sec, nanosec = fields[0], fields[1]
+                return Sample(sec * _NS + nanosec, sec, nanosec, frame, fields[4:])
+        sample = decode_stamped(data, n)
+        if data[:2] == b'\x00\x01':
+            raw = sample.frame.encode('utf-8') + b'\x00'
+            body = 12 + len(raw)
+            last[:] = struct.Struct(f'<4xiII{len(raw)}s{_pad(body, 8)}x{n}d'), raw, sample.frame
+        return sample
+    return decode
 
 
 def _endian(data):
