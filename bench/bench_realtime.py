@@ -192,7 +192,8 @@ def run_product(config, warmup, window, work, overrides=(), launch_options=None,
     thread.join(timeout=5)
     result = box['result']
     values = final_values(result)
-    out = {'exit_status': result.exit_status, 'ticks': result.ticks, 'nodes': {},
+    out = {'exit_status': result.exit_status, 'reason': result.reason,
+           'return_codes': dict(result.return_codes), 'ticks': result.ticks, 'nodes': {},
            'windows': []}
     for before, after, other0, other1, seconds in samples:
         window_out = {'seconds': seconds,

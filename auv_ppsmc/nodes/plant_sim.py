@@ -36,21 +36,14 @@ from auv_ppsmc.ros.convert import (array_bytes, array_label, eta_to_pose, pose_b
                                    vec6_bytes, vec6_of)
 from auv_ppsmc.ros import validate, wire
 from auv_ppsmc.ros.node_util import Diagnostics, run
-from auv_ppsmc.ros.graph_node import GraphNode, LATENCY_SAMPLES
+from auv_ppsmc.ros.durations import DurationHistogram
+from auv_ppsmc.ros.graph_node import GraphNode
 from auv_ppsmc.ros.topics import DATA_DEPTH, latched_qos, RECORDER, tick_stamp_ns
 
 GROUPS = ['rate_hz', 'duration_s', 'plant.', 'vehicle.', 'uncertainty.', 'initial.',
           'disturbance.', 'noise.', 'sensors.', 'thrusters.', 'faults.']
 STATE_LABEL = array_label('state', list(AXES) + ['u', 'v', 'w', 'p', 'q', 'r'])
 MODEL_GROUPS = ('plant', 'vehicle', 'uncertainty', 'disturbance')
-
-
-def percentiles_ms(samples_ns):
-    """(p50, p99, max) of nanosecond samples, in ms (NaN when empty)."""
-    if not samples_ns:
-        return float('nan'), float('nan'), float('nan')
-    a = np.asarray(samples_ns, float) * 1e-6
-    return float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max())
 
 
 class PlantSimNode(GraphNode):
@@ -77,7 +70,8 @@ class PlantSimNode(GraphNode):
         self.achieved = {}
         self.held = (np.zeros(self.b.shape[1]), None)     # real time: (u, steady ns)
         self.recent_stamps = deque(maxlen=50)
-        self.period_ns = deque(maxlen=LATENCY_SAMPLES)
+        self.period = DurationHistogram()     # real time: the timer's periods ...
+        self.jitter = DurationHistogram()     # ... and |period - dt|
         self.last_timer_ns = None
         self.first_timer_ns = None       # real time: steady time of the first state
         self.x_ns = None                 # real time: steady time the state x is at
@@ -299,7 +293,8 @@ class PlantSimNode(GraphNode):
         now = time.monotonic_ns()      # the steady clock's time base
         if self.last_timer_ns is not None:
             period = now - self.last_timer_ns
-            self.period_ns.append(period)
+            self.period.add(period)
+            self.jitter.add(abs(period - round(self.dt * 1e9)))
             missed = int(round(period / (self.dt * 1e9))) - 1
             if missed > 0:
                 self.diag.increment('missed_periods', missed)
@@ -417,18 +412,14 @@ class PlantSimNode(GraphNode):
         self.refresh_status()
 
     def update_statistics(self):
-        for key, samples in (('period', self.period_ns),):
-            if samples:
-                p50, p99, peak = percentiles_ms(samples)
-                self.diag.set_value(f'{key}_ms_p50', f'{p50:.4f}')
-                self.diag.set_value(f'{key}_ms_p99', f'{p99:.4f}')
-                self.diag.set_value(f'{key}_ms_max', f'{peak:.4f}')
-                self.diag.set_value(f'{key}_samples', len(samples))
-        if self.period_ns:
-            jitter = np.abs(np.asarray(self.period_ns, float) - self.dt * 1e9)
-            _, p99, peak = percentiles_ms(jitter.tolist())
-            self.diag.set_value('jitter_ms_p99', f'{p99:.4f}')
-            self.diag.set_value('jitter_ms_max', f'{peak:.4f}')
+        period, jitter, diag = self.period, self.jitter, self.diag
+        if len(period):
+            diag.set_value('period_ms_p50', f'{period.percentile_ms(50):.4f}')
+            diag.set_value('period_ms_p99', f'{period.percentile_ms(99):.4f}')
+            diag.set_value('period_ms_max', f'{period.max_ms:.4f}')
+            diag.set_value('period_samples', len(period))
+            diag.set_value('jitter_ms_p99', f'{jitter.percentile_ms(99):.4f}')
+            diag.set_value('jitter_ms_max', f'{jitter.max_ms:.4f}')
 
 
 #: The node class of this module (the container and the tooling make it by name).

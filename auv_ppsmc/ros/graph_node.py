@@ -9,10 +9,8 @@ and ``input.*``: ``lockstep``, ``wait_for``, ``stale_timeout_periods`` (the grac
 docs/realtime.md.
 """
 
-from collections import deque
 import time
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -20,6 +18,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
 from auv_ppsmc.ros import wire
+from auv_ppsmc.ros.durations import DurationHistogram
 from auv_ppsmc.ros.node_util import apply_realtime, Diagnostics
 from auv_ppsmc.ros.params import ParameterBinding, SafeParameterService
 from auv_ppsmc.ros.topics import (ANALYSIS, DATA_DEPTH, data_qos, expected_subscribers,
@@ -86,8 +85,6 @@ def _describe(text, read_only=False):
 GRACE_PERIODS = 20.0
 #: Default of ``analysis_period_ticks`` (real time; lock-step publishes every tick).
 ANALYSIS_PERIOD_TICKS = 10
-#: Latency samples a node keeps for its statistics (about 16 min at 100 Hz).
-LATENCY_SAMPLES = 100_000
 
 
 class GraphNode(Node):
@@ -168,7 +165,7 @@ class GraphNode(Node):
             raise ValueError('analysis_period_ticks must be >= 0')
         self.analysis_period = 1 if self.lockstep else period
         self._analysis_count = {}
-        self.latency_ns = deque(maxlen=LATENCY_SAMPLES)
+        self.latency = DurationHistogram()   # real time: state-to-output latencies
         self._start_realtime()
         self.readiness = Readiness(self.wait_for)
         self.started = False
@@ -300,16 +297,15 @@ class GraphNode(Node):
         """Real time: record the age of the state stamped ``stamp_ns`` as this node answers it
         (the latency from the state to this node's output)."""
         if not self.sim_time:
-            self.latency_ns.append(time.time_ns() - stamp_ns)
+            self.latency.add(time.time_ns() - stamp_ns)
 
     def _latency_values(self):
-        if self.latency_ns:
-            a = np.asarray(self.latency_ns, float) * 1e-6
-            p50, p99 = np.percentile(a, (50, 99))
-            self.diag.set_value('latency_ms_p50', f'{p50:.4f}')
-            self.diag.set_value('latency_ms_p99', f'{p99:.4f}')
-            self.diag.set_value('latency_ms_max', f'{a.max():.4f}')
-            self.diag.set_value('latency_samples', len(a))
+        latency = self.latency
+        if len(latency):
+            self.diag.set_value('latency_ms_p50', f'{latency.percentile_ms(50):.4f}')
+            self.diag.set_value('latency_ms_p99', f'{latency.percentile_ms(99):.4f}')
+            self.diag.set_value('latency_ms_max', f'{latency.max_ms:.4f}')
+            self.diag.set_value('latency_samples', len(latency))
 
     def subscribe(self, key, msg_type, callback, qos=None):
         """Raw subscription to topic ``key``: each message is decoded (:mod:`auv_ppsmc.ros.wire`)

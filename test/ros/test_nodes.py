@@ -353,6 +353,12 @@ def test_plant_sim_real_time_publishes_and_applies_failures(harness):
     refused = h.set_parameters(Parameter('rate_hz', value=50.0))
     assert not refused[0].successful and 'rate_hz' in refused[0].reason
     assert all_finite(h, 'pose') and all_finite(h, 'twist')
+    h.node.update_statistics()                 # the timer's periods, as /diagnostics has them
+    values = {k: float(h.node.diag.value(k)) for k in (
+        'period_ms_p50', 'period_ms_p99', 'period_ms_max', 'jitter_ms_p99', 'jitter_ms_max')}
+    assert all(math.isfinite(v) and v >= 0 for v in values.values())
+    assert values['period_ms_p50'] <= values['period_ms_p99'] <= values['period_ms_max'] + 0.01
+    assert h.node.diag.value('period_samples') == len(h.node.period) > 20
 
 
 def test_stamp_join_completes_in_order_and_retargets():
