@@ -37,6 +37,12 @@ def _paper_kernel(times, scale, amp, freq, phase):
     return out
 
 
+@njit
+def paper_disturbance_at(times, scale):
+    """:func:`paper_disturbance` of a 1-D float64 array of times, callable from a kernel."""
+    return _paper_kernel(times, scale, _AMP, _FREQ, _PHASE)
+
+
 def paper_disturbance(t, scale=1.0):
     """tau_d(t) of the paper's section 4, body frame, N and N m; ``t`` scalar or array
     (result ``t.shape + (6,)``): sum_j a_ij sin(w_ij t + phi_ij) per axis i."""

@@ -11,7 +11,7 @@ as tables, one row per stage: ``tau_d`` (body, N and N m) and ``cur = [v_c, v_c_
 import numpy as np
 
 from auv_ppsmc.core._jit import as_batch, njit
-from auv_ppsmc.core.disturbance import OceanCurrent, paper_disturbance
+from auv_ppsmc.core.disturbance import OceanCurrent, paper_disturbance, paper_disturbance_at
 from auv_ppsmc.core.frames import (add6, angle_terms, axpy6, earth_rates_of, jacobian_dot_times,
                                    mat3t_vec, rotation, row6, store6, sub6)
 from auv_ppsmc.core.vehicle import (M_A, M_INV, ZERO6, Vehicle, bias_force, body_acceleration,
@@ -132,6 +132,25 @@ def rk4_batch(model, x, tau, h, substeps, tau_d, cur, with_current):
         store6(out, b, eta)
         store6(out, b, nu, 6)
     return out
+
+
+@njit
+def rk4_one(model, x, tau, t, dt, substeps, scale):
+    """Plant.step for one state x (12,) without a current, the paper's disturbance evaluated
+    at the RK4 stage times (as Plant.stage_times) in the same call: the next state (12,)."""
+    h = dt / substeps
+    times = np.empty(4 * substeps)
+    for i in range(substeps):                      # the same arithmetic as stage_times
+        ti = t + i * h
+        times[4 * i], times[4 * i + 1] = ti, ti + h / 2
+        times[4 * i + 2], times[4 * i + 3] = ti + h / 2, ti + h
+    x_b, tau_b = np.empty((1, 12)), np.empty((1, 6))
+    for i in range(12):
+        x_b[0, i] = x[i]
+    for i in range(6):
+        tau_b[0, i] = tau[i]
+    return rk4_batch(model, x_b, tau_b, h, substeps, paper_disturbance_at(times, scale),
+                     np.zeros((4 * substeps, 6)), False)[0]
 
 
 @njit
@@ -267,6 +286,11 @@ class Plant:
 
     def step(self, t, x, tau, dt, substeps=1):
         """Classical RK4 over [t, t + dt] in ``substeps`` steps, tau held."""
+        if (not self.current.active and type(x) is np.ndarray and x.shape == (12,)
+                and type(tau) is np.ndarray and tau.shape == (6,)):
+            return rk4_one(self.vehicle.model, x.astype(np.float64, copy=False),  # one call
+                           tau.astype(np.float64, copy=False), float(t), float(dt),
+                           int(substeps), float(self.disturbance_scale))
         (x_b, tau_b), batch = as_batch(x, tau, n=(12, 6))
         table = self.disturbance_table(self.stage_times(t, dt, substeps))
         return self.step_batch(x_b, tau_b, dt, substeps, table).reshape(batch + (12,))
