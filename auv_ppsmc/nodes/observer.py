@@ -204,9 +204,11 @@ class ObserverNode(GraphNode):
                 dt, self.measured, self.nominal.model)
             self.prev = state
             self.prev_eta_dot = eta_dot
-            self._publish(stamp, None, None, force, finite)
+            self._publish(stamp, force, finite)
             return
         eta, nu, eta_dot = self._estimate(eta_m, nu_m, tau)
+        if self.estimator.enabled:
+            self._publish_state(stamp, eta, nu)   # the controller's input: before the AFTSMDO
         state = (stamp, eta, nu)
         if self.prev is None or tau is None:
             self.observer.reset(eta_dot)
@@ -230,7 +232,19 @@ class ObserverNode(GraphNode):
         force = self.nominal.body_force_from_earth_acceleration(eta, theta_hat)
         finite = np.all(np.isfinite(force)) and np.all(np.isfinite(
             self.observer.state.as_vector()))
-        self._publish(stamp, eta, nu, force, finite)
+        self._publish(stamp, force, finite)
+
+    def _publish_state(self, stamp, eta, nu):
+        """The estimator's state (a non-finite one is not published and restarts it)."""
+        if np.all(np.isfinite(eta)) and np.all(np.isfinite(nu)):
+            self.clear_fault('state_estimate')
+            self.send('state_pose', self.pub_state_pose, pose_bytes(eta, stamp))
+            self.send('state_twist', self.pub_state_twist, vec6_bytes(nu, stamp))
+        else:
+            self.diag.increment('nonfinite_output')
+            self.set_fault('state_estimate', Diagnostics.ERROR,
+                           'non-finite state estimate: reset')
+            self.k_est = None
 
     def _one_call(self, stamp, tau):
         """The tick's length if this state takes :meth:`Aftsmdo.step_measured` (real time, no
@@ -241,9 +255,8 @@ class ObserverNode(GraphNode):
         dt = tick_dt(stamp, self.prev[0], self.dt)
         return dt if max(1, int(round(dt / self.dt))) == 1 else None
 
-    def _publish(self, stamp, eta, nu, force, finite):
-        """Publish the estimate (and the estimated state): a non-finite one resets the
-        observer and publishes zero."""
+    def _publish(self, stamp, force, finite):
+        """Publish the estimate: a non-finite one resets the observer and publishes zero."""
         if not finite:
             self.diag.increment('nonfinite_output')
             self.set_fault('output', Diagnostics.ERROR, 'non-finite estimate: observer reset')
@@ -252,14 +265,6 @@ class ObserverNode(GraphNode):
         else:
             self.clear_fault('output')
         self.diag.increment('ticks')
-        if self.estimator.enabled:
-            if np.all(np.isfinite(eta)) and np.all(np.isfinite(nu)):
-                self.send('state_pose', self.pub_state_pose, pose_bytes(eta, stamp))
-                self.send('state_twist', self.pub_state_twist, vec6_bytes(nu, stamp))
-            else:
-                self.diag.increment('nonfinite_output')
-                self.set_fault('output', Diagnostics.ERROR, 'non-finite state estimate: reset')
-                self.k_est = None
         self.send('estimate', self.pub_estimate, vec6_bytes(force, stamp))
         self.note_latency(stamp)
         if self.analysis_due('observer_state'):

@@ -132,6 +132,33 @@ def test_observer_drops_nan_and_estimates_on_each_state(harness):
     assert len(array_from_msg(h.messages('observer_state')[-1])) == 48
 
 
+def test_observer_with_the_estimator_publishes_the_state_and_the_estimate_per_state(harness):
+    """estimator.enabled: each measured state gives an estimated pose and twist and an
+    estimate, all stamped like it and finite."""
+    h = harness(ObserverNode, **{'estimator.enabled': True})
+    for key, cls in (('state_pose', PoseStamped), ('state_twist', TwistStamped),
+                     ('estimate', WrenchStamped)):
+        h.listen(key, cls)
+    match_observer(h)
+    assert h.spin_until(lambda: h.received['state_twist'] and h.received['estimate'])
+    h.spin_for(0.05)
+    for key in ('state_pose', 'state_twist', 'estimate'):
+        h.received[key].clear()
+    t0 = now_ns(h) - int(0.3e9)
+    stamps = [t0 + int(k * PERIOD * 1e9) for k in range(10)]
+    for k, stamp in enumerate(stamps):
+        pose, twist = state_msgs(stamp, ETA + 0.001 * k, NU)
+        h.publish('wrench_achieved', vec6_to_wrench(np.full(6, 5.0), stamp - 1000))
+        h.publish('pose', pose)
+        h.publish('twist', twist)
+        h.spin_for(PERIOD)
+    assert h.spin_until(lambda: all(len(h.received[k]) >= 10 for k in (
+        'state_pose', 'state_twist', 'estimate')))
+    for key in ('state_pose', 'state_twist', 'estimate'):
+        assert [stamp_to_ns(m.header.stamp) for m in h.messages(key)] == stamps, key
+        assert all_finite(h, key)
+
+
 def test_observer_bridges_a_short_gap_and_resets_after_a_long_one(harness):
     """Real time: a gap of 6 periods in the states (a stalled process, within the grace time)
     is integrated in one-period steps (bridged_gaps, no reset, the estimate carries on); a gap
