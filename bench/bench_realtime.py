@@ -4,7 +4,9 @@ Measures, in this order and in the same run of this script:
 
 1. the floor: a plain 100 Hz ``time.sleep`` loop (jitter), and the no-op rclpy chain of the
    graph's shape (``bench/noop_chain.py``: six processes, the same topics, message types, QoS
-   and triggers, no work), one or more variants (``--floor``);
+   and triggers, no work), one or more variants (``--floor``; ``lean-bytes-poll-fifo``: the
+   product's choices and its SCHED_FIFO chain), on the product's real-time transport (UDP;
+   ``--floor-default-transport``: Fast DDS's default, shared memory);
 2. the product: ``auv_ppsmc.ros.graph.launch(..., real_time=True)`` on ``--config``.
 
 For each: CPU per tick of every process after start-up (``/proc/<pid>/stat`` sampled
@@ -55,6 +57,8 @@ FLOORS = {
                               '--extra', 'timer'],
     'lean-bytes-poll-reset': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll',
                               '--extra', 'reset'],
+    'lean-bytes-poll-fifo': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll',
+                             '--priority', '50'],
 }
 
 
@@ -82,16 +86,23 @@ def cpu_per_tick(before, after, ticks):
     return out
 
 
-def environment(domain):
+def environment(domain, transport=True):
+    """The floor's environment: domain ``domain``; with ``transport`` the product's real-time
+    Fast DDS transport (``graph.REALTIME_TRANSPORTS``, UDP) unless one is set, else Fast DDS's
+    default (shared memory and UDP)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
+    if transport and not (env.get('FASTDDS_BUILTIN_TRANSPORTS')
+                          or env.get('FASTRTPS_DEFAULT_PROFILES_FILE')):
+        env['FASTDDS_BUILTIN_TRANSPORTS'] = graph.REALTIME_TRANSPORTS
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     return env
 
 
-def start_floor(options, domain, rate=100.0):
-    """The six processes of the no-op chain with ``options`` (recorder first)."""
-    env = environment(domain)
+def start_floor(options, domain, rate=100.0, transport=True):
+    """The six processes of the no-op chain with ``options`` (recorder first); ``transport``
+    as :func:`environment`."""
+    env = environment(domain, transport)
     procs = {}
     for role in ROLE_ORDER:
         procs[role] = subprocess.Popen(
@@ -131,9 +142,9 @@ def floor_summary(options, before, after, seconds, counters, rate=100.0):
     }
 
 
-def run_floor(options, warmup, window, domain, rate=100.0):
+def run_floor(options, warmup, window, domain, rate=100.0, transport=True):
     """The no-op chain with ``options``: CPU per tick per role, messages, latency, jitter."""
-    procs = start_floor(options, domain, rate)
+    procs = start_floor(options, domain, rate, transport)
     try:
         time.sleep(warmup)
         pids = {r: p.pid for r, p in procs.items()}
@@ -221,11 +232,12 @@ def run_product(config, warmup, window, work, overrides=(), launch_options=None,
     return out
 
 
-def run_side_by_side(config, options, warmup, window, windows, work, domain, overrides=()):
+def run_side_by_side(config, options, warmup, window, windows, work, domain, overrides=(),
+                     transport=True):
     """The floor (the no-op chain with ``options``) and the product at the same time, on their
     own domains, sampled in the same windows: the same machine state for both, whatever the
     machine does meanwhile. Returns the product's result with a ratio per window."""
-    procs = start_floor(options, domain)
+    procs = start_floor(options, domain, transport=transport)
     try:
         time.sleep(2.0)
         product = run_product(config, warmup, window, work, overrides,
@@ -284,17 +296,24 @@ def main(argv=None):
                         help='also run this floor and the product at the same time (their own '
                              'domains), sampled in the same windows: the CPU ratio per window')
     parser.add_argument('--windows', type=int, default=3, help='windows of --side-by-side')
+    parser.add_argument('--floor-default-transport', action='store_true',
+                        help="the floor on Fast DDS's default transports (shared memory), not "
+                             "the product's real-time UDP")
     parser.add_argument('--json', help='write the numbers here')
     args = parser.parse_args(argv)
+    results_transport = ('default' if args.floor_default_transport
+                         else graph.REALTIME_TRANSPORTS)
     lo, hi = graph.domain_range()
     domain = lo + os.getpid() % (hi - lo + 1)
     work = tempfile.mkdtemp(prefix='bench_realtime_')
-    results = {'machine': {'load_avg': os.getloadavg(), 'cpus': os.cpu_count()}}
+    results = {'machine': {'load_avg': os.getloadavg(), 'cpus': os.cpu_count()},
+               'floor_transport': results_transport}
     if args.sleep_loop > 0:
         results['sleep_loop'] = sleep_loop_jitter(args.sleep_loop)
     if not args.skip_floor:
         for name in args.floor or FLOORS:
-            results[f'floor {name}'] = run_floor(FLOORS[name], args.warmup, args.window, domain)
+            results[f'floor {name}'] = run_floor(FLOORS[name], args.warmup, args.window, domain,
+                                                 transport=not args.floor_default_transport)
     if not args.skip_product:
         options = ({} if args.realtime_priority is None
                    else {'realtime_priority': args.realtime_priority})
@@ -303,7 +322,8 @@ def main(argv=None):
     if args.side_by_side:
         results['side_by_side'] = run_side_by_side(
             args.config, FLOORS[args.side_by_side], args.warmup, args.window, args.windows,
-            Path(work) / 'side', domain + 1 if domain + 1 <= hi else lo, args.set)
+            Path(work) / 'side', domain + 1 if domain + 1 <= hi else lo, args.set,
+            transport=not args.floor_default_transport)
     results['machine']['load_avg_after'] = os.getloadavg()
     print(table(results))
     side = results.get('side_by_side')

@@ -22,12 +22,14 @@ Roles and their topics (``--topics full``: every per-tick topic of the real-time
 default); ``--io bytes`` publishes serialized bytes and takes raw bytes (the cheapest rclpy
 offers). ``--executor events|single`` as ``auv_ppsmc.ros.node_util``; ``--recorder spin``
 uses ``rclpy.spin`` (a SingleThreadedExecutor) for the recorder, ``poll`` takes every
-subscription's messages every 20 ms without waiting on them. On SIGINT each role prints one
-JSON line of its counters and exits.
+subscription's messages every 20 ms without waiting on them. ``--priority P``: SCHED_FIFO P for
+the control chain's roles, as the product's ``--real-time`` launch. On SIGINT each role prints
+one JSON line of its counters and exits.
 """
 
 import argparse
 import json
+from pathlib import Path
 import signal
 import sys
 import time
@@ -57,6 +59,8 @@ ANALYSIS = ('/auv/sim/true_disturbance', '/auv/observer/state', '/auv/controller
 ARRAY_SIZES = {'/auv/sim/state': 12, '/auv/observer/state': 48, '/auv/controller/sliding': 66,
                '/auv/thrusters/command': 8}
 
+#: The roles that get SCHED_FIFO with --priority (the product's control chain).
+CHAIN = ('plant_sim', 'observer', 'controller', 'allocator')
 #: role -> (inputs, trigger input, outputs); plant_sim's trigger is its timer.
 ROLES = {
     'plant_sim': (('/auv/thrusters/command', '/auv/wrench_achieved'), None,
@@ -185,12 +189,20 @@ def main(argv=None):
     parser.add_argument('--extra', choices=('none', 'timer', 'reset'), default='none',
                         help='controller and allocator: plus a 100 Hz timer, or a timer reset '
                              'per trigger (a watchdog)')
+    parser.add_argument('--priority', type=int, default=0,
+                        help='SCHED_FIFO priority (and locked memory) of the control chain '
+                             '(plant_sim, observer, controller, allocator), as the product '
+                             'asks it (auv_ppsmc.ros.node_util.apply_realtime); 0: off')
     args, ros_args = parser.parse_known_args(argv)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     rclpy.init(args=ros_args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = NoopNode(args.role, args)
+    if args.priority and args.role in CHAIN:
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+        from auv_ppsmc.ros.node_util import apply_realtime
+        apply_realtime(args.priority)
     mode = args.recorder if args.role == 'recorder' else args.executor
     if mode == 'poll':
         handles = [(s.handle, s.msg_type) for s in node.subs]
