@@ -2,11 +2,11 @@
 
 For a few calls of the kind a node's tick is made of (a Python function, a numba kernel with
 one and with eight array arguments, ``np.frombuffer`` and a kernel, a small numpy ufunc), the
-median wall time of the call right after each of: a 0.1 ms, a 1 ms and a 10 ms ``time.sleep``
-(the CPU idles: on a VM the vCPU halts), and a 10 ms busy spin (the caches stay warm). The
-10 ms sleep is a node's life at 100 Hz: the ratio to the spin is what going cold costs, and it
-grows with the number of distinct functions, objects and libraries a tick touches, not with
-its arithmetic (docs/realtime.md "One call per node tick").
+median wall time of the call right after each of: a 0.1 ms ``time.sleep`` (about back to
+back), a 1 ms and a 10 ms sleep (the CPU idles: on a VM the vCPU halts), and a 10 ms busy spin
+(10 ms of other work). The 10 ms sleep is a node's life at 100 Hz: its ratio to the 0.1 ms
+sleep is what going cold costs a call, and a tick pays it for every distinct function, object
+and library it touches, whatever its arithmetic (docs/realtime.md "One call per node tick").
 
 Usage::
 
@@ -79,12 +79,12 @@ def main():
         call()                                   # compile / load the kernels first
     results = {name: {w: measure(call, wait, args.calls) for w, wait in WAITS.items()}
                for name, call in CALLS.items()}
-    print('| call | ' + ' | '.join(WAITS) + ' | sleep 10 ms / spin 10 ms |')
+    print('| call | ' + ' | '.join(WAITS) + ' | sleep 10 ms / sleep 0.1 ms |')
     print('|---|' + '---:|' * (len(WAITS) + 1))
     for name, row in results.items():
-        ratio = row['sleep 10 ms'] / row['spin 10 ms']
+        ratio = row['sleep 10 ms'] / row['sleep 0.1 ms']
         print(f'| {name} | ' + ' | '.join(f'{v:.1f}' for v in row.values())
-              + f' | {ratio:.1f} |')
+              + f' | {ratio:.0f} |')
     print(f'(median wall us per call; load average {os.getloadavg()[0]:.2f})')
     if args.json:
         Path(args.json).write_text(json.dumps({
