@@ -9,8 +9,8 @@ is a stall). A percentile is the order statistic at rank ceil(q n / 100) (numpy'
 ``inverted_cdf``).
 
 Why: the percentiles of a list of every sample cost ~1 ms a second after 45 s and ~10 ms a
-second after 17 minutes, inside the control chain's SCHED_FIFO processes; this costs ~20 µs
-whatever the run's length (docs/realtime.md).
+second after 17 minutes, inside the control chain's SCHED_FIFO processes; this costs a
+cumulative sum over the bins (tens of µs) whatever the run's length (docs/realtime.md).
 """
 
 from array import array
