@@ -91,9 +91,8 @@ def environment(domain, transport=True):
     Fast DDS transport (``graph.REALTIME_TRANSPORTS``, UDP) unless one is set, else Fast DDS's
     default (shared memory and UDP)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
-    if transport and not (env.get('FASTDDS_BUILTIN_TRANSPORTS')
-                          or env.get('FASTRTPS_DEFAULT_PROFILES_FILE')):
-        env['FASTDDS_BUILTIN_TRANSPORTS'] = graph.REALTIME_TRANSPORTS
+    if transport:
+        graph.use_realtime_transports(env)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     return env

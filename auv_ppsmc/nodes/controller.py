@@ -98,7 +98,7 @@ class ControllerNode(GraphNode):
             read_only=True)).value
         self.origin_ns = int(round(origin * 1e9)) if origin >= 0 else None
         self.law = make_controller(self.settings, Vehicle.nominal(self.settings))
-        self.packed = np.zeros((6, 6)) if hasattr(self.law, 'step_packed') else None
+        self.packed = np.zeros((6, 6))   # the PP-SMC's one-call input (Ppsmc.step_packed)
         self._warm_up()
         self.needs_reset = True          # reset(t) at the next tick (first tick, re-entry)
         self.last_restart = np.full(6, -np.inf)   # scenario time of each axis's last restart
@@ -168,7 +168,6 @@ class ControllerNode(GraphNode):
                     setattr(self.law, attr, getattr(old, attr))
         else:
             self.needs_reset = True
-        self.packed = np.zeros((6, 6)) if hasattr(self.law, 'step_packed') else None
         self._make_join()
         self._check_stability(settings)
 
@@ -273,12 +272,13 @@ class ControllerNode(GraphNode):
                 self.diag.increment('resets')      # a transient restart (not the first start)
         rows = (eta, parts[twist_key].values, eta_d, parts['reference_twist'].values,
                 parts['reference_accel'].values)
-        if self.packed is not None:                # PP-SMC: one kernel call
+        due = self.analysis_due('sliding')
+        if hasattr(self.law, 'step_packed'):       # PP-SMC: one kernel call
             self.packed[:] = rows + ((estimate.values if estimate else ZERO6),)
             tau, code = self.law.step_packed(t, h, self.packed, estimate is not None)
-            self.report_funnels(t, self.law.packed_info() if code & VIOLATED else None)
-            info = self.law.packed_info if self.analysis_due('sliding') else None
-            self.publish_outputs(stamp, tau, not code & NONFINITE, info)
+            info = self.law.packed_info() if code & VIOLATED or due else None
+            self.report_funnels(t, info if code & VIOLATED else None)
+            self.publish_outputs(stamp, tau, not code & NONFINITE, info if due else None)
             return
         eta, nu, eta_d, eta_d_dot, eta_d_ddot = (np.array(r) for r in rows)
         reference = _reference_at(h, eta_d, eta_d_dot, eta_d_ddot)
@@ -290,8 +290,7 @@ class ControllerNode(GraphNode):
         tau, info = self.law.step(t, eta, nu, reference, theta_hat)
         self.report_funnels(t, info)
         tau = np.asarray(tau, float)
-        self.publish_outputs(stamp, tau, np.all(np.isfinite(tau)),
-                             (lambda: info) if self.analysis_due('sliding') else None)
+        self.publish_outputs(stamp, tau, np.all(np.isfinite(tau)), info if due else None)
 
     def report_funnels(self, t, info):
         """Diagnostics of the PP-SMC's funnel violations and restarts (module docstring);
@@ -323,8 +322,8 @@ class ControllerNode(GraphNode):
             self.funnel_clear_at = None
 
     def publish_outputs(self, stamp, tau, finite, info):
-        """Publish the wrench (zero and ERROR if not ``finite``) and, when ``info`` (a callable
-        giving the law's ``info``) is given, the sliding variables."""
+        """Publish the wrench (zero and ERROR if not ``finite``) and, with the law's ``info``
+        (None: not this tick), the sliding variables."""
         if finite:
             self.clear_fault('output')
         else:
@@ -336,7 +335,7 @@ class ControllerNode(GraphNode):
         self.send('wrench_command', self.pub_command, vec6_bytes(tau, stamp))
         self.note_latency(stamp)
         if info is not None:
-            label, values = sliding_vector(info())
+            label, values = sliding_vector(info)
             values = np.where(np.isfinite(values), values, 0.0)
             self.send('sliding', self.pub_sliding, array_bytes(values, label))
         if self.has_fault('dropped'):

@@ -204,7 +204,7 @@ class ObserverNode(GraphNode):
                 dt, self.measured, self.nominal.model)
             self.prev = state
             self.prev_eta_dot = eta_dot
-            self._publish(stamp, force, finite)
+            self._publish(stamp, force, finite, eta_dot)
             return
         eta, nu, eta_dot = self._estimate(eta_m, nu_m, tau)
         if self.estimator.enabled:
@@ -232,7 +232,7 @@ class ObserverNode(GraphNode):
         force = self.nominal.body_force_from_earth_acceleration(eta, theta_hat)
         finite = np.all(np.isfinite(force)) and np.all(np.isfinite(
             self.observer.state.as_vector()))
-        self._publish(stamp, force, finite)
+        self._publish(stamp, force, finite, eta_dot)
 
     def _publish_state(self, stamp, eta, nu):
         """The estimator's state (a non-finite one is not published and restarts it)."""
@@ -253,14 +253,15 @@ class ObserverNode(GraphNode):
         if self.lockstep or self.estimator.enabled or self.prev is None or tau is None:
             return None
         dt = tick_dt(stamp, self.prev[0], self.dt)
-        return dt if max(1, int(round(dt / self.dt))) == 1 else None
+        return dt if round(dt / self.dt) <= 1 else None
 
-    def _publish(self, stamp, force, finite):
-        """Publish the estimate: a non-finite one resets the observer and publishes zero."""
+    def _publish(self, stamp, force, finite, eta_dot):
+        """Publish the estimate: a non-finite one resets the observer (at this state's
+        ``eta_dot``) and publishes zero."""
         if not finite:
             self.diag.increment('nonfinite_output')
             self.set_fault('output', Diagnostics.ERROR, 'non-finite estimate: observer reset')
-            self.observer.reset(self.prev_eta_dot)
+            self.observer.reset(eta_dot)
             force = np.zeros(6)
         else:
             self.clear_fault('output')

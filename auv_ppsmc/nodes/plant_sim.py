@@ -292,10 +292,10 @@ class PlantSimNode(GraphNode):
             return                     # the timer fired once more after finish() destroyed it
         now = time.monotonic_ns()      # the steady clock's time base
         if self.last_timer_ns is not None:
-            period = now - self.last_timer_ns
+            period, nominal = now - self.last_timer_ns, self.dt * 1e9
             self.period.add(period)
-            self.jitter.add(abs(period - round(self.dt * 1e9)))
-            missed = int(round(period / (self.dt * 1e9))) - 1
+            self.jitter.add(abs(period - round(nominal)))
+            missed = int(round(period / nominal)) - 1
             if missed > 0:
                 self.diag.increment('missed_periods', missed)
             self.k += 1

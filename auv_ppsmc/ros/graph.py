@@ -133,11 +133,17 @@ def write_graph_yaml(path, sections):
 REALTIME_TRANSPORTS = 'UDPv4'
 
 
+def use_realtime_transports(env):
+    """Set :data:`REALTIME_TRANSPORTS` in the environment ``env`` unless the user chose Fast
+    DDS's transports (``FASTDDS_BUILTIN_TRANSPORTS`` or a profiles file)."""
+    if not (env.get('FASTDDS_BUILTIN_TRANSPORTS') or env.get('FASTRTPS_DEFAULT_PROFILES_FILE')):
+        env['FASTDDS_BUILTIN_TRANSPORTS'] = REALTIME_TRANSPORTS
+
+
 def child_environment(domain_id, log_dir, real_time=False):
     env = dict(os.environ)
-    if real_time and not (env.get('FASTDDS_BUILTIN_TRANSPORTS')
-                          or env.get('FASTRTPS_DEFAULT_PROFILES_FILE')):
-        env['FASTDDS_BUILTIN_TRANSPORTS'] = REALTIME_TRANSPORTS
+    if real_time:
+        use_realtime_transports(env)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
