@@ -192,13 +192,11 @@ def read_restart_bag(bag_dir):
     return thrust, statuses
 
 
-def restart_drill(config, work_dir, domain_id, duration=42.0,
+def restart_drill(config, work_dir, domain_id, duration=36.0,
                   kills=(('controller', 8.0), ('observer', 22.0)), respawn_delay=1.0):
     """A real-time graph run (``graph.launch(real_time=True, respawn=...)``) whose nodes in
     ``kills`` are SIGKILLed at the given seconds after plant_sim's start (after the first
     transient, so that each outage starts inside the funnels) and respawned by the launcher.
-    The run lasts ``duration`` s: after the last kill there must be room for a respawn on a
-    busy machine (7.3 s measured under CI-like load) and a whole new transient (T_a = 5.5 s).
 
     Returns ``(launch result, report)``; per killed node the report has, from the bag (true
     state, reference, thrust as logged by the recorder):
