@@ -246,6 +246,12 @@ class _Stop(Exception):
     pass
 
 
+class _StopRequest(threading.Event):
+    """Set by a signal or by :meth:`Launcher.request_stop`; ``reason`` says which."""
+
+    reason = 'interrupted (signal)'
+
+
 #: Nodes that may be respawned (the recorder owns the bag, plant_sim the vehicle and clock).
 RESPAWNABLE = ('reference', 'observer', 'controller', 'allocator')
 
@@ -360,7 +366,7 @@ class Launcher:
             60.0 + 3.0 * d if self.lockstep else 30.0 + d)
         self.result = LaunchResult(bag_path=str(self.bag_dir), exit_status=EXIT_FAILED,
                                    run_dir=str(self.run_dir))
-        self.stop_event = threading.Event()
+        self.stop_event = _StopRequest()
         self.children = {}
         self.monitor = None
         self.env = None
@@ -369,6 +375,12 @@ class Launcher:
 
     def say(self, text):
         _say(self.options.report, text)
+
+    def request_stop(self, reason):
+        """Stop the run from another thread as Ctrl-C would (every child stopped, the bag
+        closed; exit status 0, ``interrupted``), with ``reason`` as the result's reason."""
+        self.stop_event.reason = str(reason)
+        self.stop_event.set()
 
     def _start_child(self, name, append=True):
         sim_time = self.lockstep and (self.options.node_sim_time
@@ -530,7 +542,7 @@ def _wait(condition, monitor, children, stop, timeout, what, respawner=None, tic
         if tick is not None:
             tick()
         if stop.is_set():
-            raise _Stop('interrupted (signal)')
+            raise _Stop(getattr(stop, 'reason', 'interrupted (signal)'))
         dead = {n: p.returncode for n, p in children.items() if p.poll() is not None}
         if respawner is not None:
             dead = respawner.handle(children, dead)

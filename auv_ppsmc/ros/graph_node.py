@@ -275,8 +275,15 @@ class GraphNode(Node):
         return self.readiness.watch(key, pub)
 
     def send(self, key, pub, msg):
-        """Publish (a message, or its CDR bytes from :mod:`auv_ppsmc.ros.convert`) and count."""
-        pub.publish(msg)
+        """Publish (a message, or its CDR bytes from :mod:`auv_ppsmc.ros.convert`) and count;
+        nothing once the context is shut down (a signal's race with a callback: rclpy raises
+        "publisher's context is invalid", which the executor would log as FATAL)."""
+        try:
+            pub.publish(msg)
+        except RuntimeError:                    # rclpy's RCLError
+            if self.context.ok():
+                raise
+            return
         self.diag.increment(_PUBLISHED[key])
 
     def analysis_due(self, key):

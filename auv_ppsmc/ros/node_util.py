@@ -376,7 +376,8 @@ class Diagnostics:
             values=[KeyValue(key=str(k), value=str(v)) for k, v in self._values.items()])
 
     def publish(self, force=False):
-        """Publish unless the last publication is less than one period old; True if published."""
+        """Publish unless the last publication is less than one period old; True if published
+        (False also once the context is shut down: a signal's race with a callback)."""
         now = time.monotonic_ns()
         due = self._last_publish_ns is None or now - self._last_publish_ns >= self._period_ns
         if not (due or force):
@@ -386,7 +387,12 @@ class Diagnostics:
         msg = DiagnosticArray()
         msg.header.stamp = self._node.get_clock().now().to_msg()
         msg.status = [self.status()]
-        self._publisher.publish(msg)
+        try:
+            self._publisher.publish(msg)
+        except _SHUTDOWN_RACE:
+            if self._node.context.ok():
+                raise
+            return False
         self._last_publish_ns = now
         return True
 

@@ -447,3 +447,18 @@ def test_controller_carries_an_earlier_reference_to_the_state_stamp():
                                                       np.zeros(6)]), False)
     expected, _ = law.step(1.0, eta, nu, moved, np.zeros(6))
     assert tau.tobytes() == expected.tobytes()
+
+
+def test_a_publish_racing_the_shutdown_is_dropped_quietly(ros_context):
+    """A watchdog firing after a signal shut the context down (the executor still running a
+    callback): nothing sent, nothing raised (rclpy's error would be logged as FATAL)."""
+    import rclpy
+    context = ros_context[0]
+    node = AllocatorNode(context=context)
+    try:
+        sent = node.diag.value('published.thrust', 0)
+        rclpy.shutdown(context=context)
+        node.command_stale()
+        assert node.diag.value('published.thrust', 0) == sent
+    finally:
+        node.destroy_node()

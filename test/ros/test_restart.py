@@ -7,7 +7,8 @@ joins the running graph. (In lock-step the plant waits for the tick the dead nod
 see auv_ppsmc.ros.graph.) Checked from the bag, as behaviour (the times are measured by
 bench/safety_report.py, not asserted here): zero thrust while each node is gone and nothing
 else, an ERROR status naming the stale input, commands again only after the respawn, and the
-tracking error back inside the final funnel width before the segment ends.
+tracking error back inside the final funnel width before the segment ends (each segment lasts
+T_a + 2 s after the node's return, however long a loaded machine takes to respawn it).
 """
 
 import json
@@ -27,6 +28,7 @@ def test_controller_and_observer_killed_and_respawned(tmp_path, ros_domain_id):
     result, report = restart_drill(CONFIG, tmp_path, ros_domain_id)
     print(json.dumps(report))
     assert result.exit_status == 0, result.reason
+    assert result.reason == 'restart drill: done', result.reason     # every kill was made
     assert result.restarts == {'controller': 1, 'observer': 1}
     assert all(code == 0 for code in result.return_codes.values()), result.return_codes
     for name in ('controller', 'observer'):

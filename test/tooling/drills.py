@@ -172,6 +172,29 @@ def stale_to_zero_thrust(context, kind, warm_s=0.6, watch_s=None, warm_commands=
 # --- process faults in a running graph -------------------------------------------------------
 
 
+def _sleep_until(when, thread):
+    """Sleep until monotonic ``when``; False if the launch thread ended first."""
+    while time.monotonic() < when:
+        if not thread.is_alive():
+            return False
+        time.sleep(min(0.05, max(0.0, when - time.monotonic())))
+    return thread.is_alive()
+
+
+def _back_running(launcher, name, thread, timeout):
+    """Monotonic time at which a new process of ``name`` sent its first status with ticks
+    (the launcher's view of /diagnostics), None after ``timeout`` s or the end of the launch."""
+    time.sleep(0.2)                     # the dead process's last statuses are in by now
+    before = launcher.monitor.statuses.get(name)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and thread.is_alive():
+        status = launcher.monitor.statuses.get(name)
+        if status is not before and int(status['values'].get('ticks', 0) or 0) > 0:
+            return time.monotonic()
+        time.sleep(0.05)
+    return None
+
+
 def _pid_of(name, run_dir):
     """PID of the graph node ``name`` started for ``run_dir`` (its command names both)."""
     pids = pids_with(f'auv_ppsmc.nodes.{name} ', str(run_dir))
@@ -192,11 +215,15 @@ def read_restart_bag(bag_dir):
     return thrust, statuses
 
 
-def restart_drill(config, work_dir, domain_id, duration=36.0,
-                  kills=(('controller', 8.0), ('observer', 22.0)), respawn_delay=1.0):
-    """A real-time graph run (``graph.launch(real_time=True, respawn=...)``) whose nodes in
-    ``kills`` are SIGKILLed at the given seconds after plant_sim's start (after the first
-    transient, so that each outage starts inside the funnels) and respawned by the launcher.
+def restart_drill(config, work_dir, domain_id, kills=('controller', 'observer'),
+                  first_kill=8.0, hold=None, respawn_delay=1.0, max_duration=150.0):
+    """A real-time graph run (:class:`graph.Launcher`, ``respawn=kills``) whose nodes in
+    ``kills`` are SIGKILLed in turn and respawned by the launcher: the first ``first_kill`` s
+    after plant_sim's start (after the first transient, so that the outage starts inside the
+    funnels); each next one, and the end of the run (``Launcher.request_stop``), ``hold`` s
+    (default: T_a + 2 s) after the previous node's new process reported running (its first
+    status with ticks). So every node's segment after its return lasts at least ``hold``
+    however slowly a loaded machine brings a process back (seen: 2-12 s).
 
     Returns ``(launch result, report)``; per killed node the report has, from the bag (true
     state, reference, thrust as logged by the recorder):
@@ -206,8 +233,9 @@ def restart_drill(config, work_dir, domain_id, duration=36.0,
     * ``commands_again_after_s``: the first non-zero thrust at least ``respawn_delay`` after the
       kill (no process can answer sooner: a zero thrust bridged by a command is not a return);
     * ``inside_sigma_after_return_s``: from that return until every axis is inside its final
-      funnel width (``ppsmc.sigma_a``) for good (until the next kill or the end), None if never;
-      the restarted transient is designed to take at most T_a (``t_a_s``);
+      funnel width (``ppsmc.sigma_a``; angle errors taken modulo 2 pi) for good (until the
+      next kill or the end), None if never; the restarted transient is designed to take at
+      most T_a (``t_a_s``); ``segment_s``: that return to the segment's end;
     * the allocator's and controller's ERROR messages while it was gone, the peak position
       error of the outage and the error at the end of its segment.
     """
@@ -216,39 +244,50 @@ def restart_drill(config, work_dir, domain_id, duration=36.0,
     import signal
     import threading
     from auv_ppsmc.analysis.bag_run import read_run, settings_for_bag
+    from auv_ppsmc.config import load_settings
+    from auv_ppsmc.core.frames import unwrap_to
     from auv_ppsmc.ros import graph
     work_dir = Path(work_dir)
     run_dir, bag_dir = work_dir / 'run', work_dir / 'bag'
+    if hold is None:
+        hold = float(np.max(load_settings([config])['ppsmc.t_a'])) + 2.0
+    launcher = graph.Launcher(graph.LaunchOptions(
+        (config,), duration=max_duration, bag_dir=bag_dir, run_dir=run_dir, real_time=True,
+        respawn=tuple(kills), respawn_delay=respawn_delay, domain_id=domain_id, report=False))
     out = {}
-
-    def go():
-        out['result'] = graph.launch(
-            [config], duration=duration, bag_dir=bag_dir, run_dir=run_dir, real_time=True,
-            respawn=tuple(n for n, _ in kills), respawn_delay=respawn_delay,
-            domain_id=domain_id, report=False)
-    thread = threading.Thread(target=go, daemon=True)
+    thread = threading.Thread(target=lambda: out.setdefault('result', launcher.execute()),
+                              daemon=True)
     thread.start()
     deadline = time.monotonic() + 120
     while not plant_started(run_dir):
         if not thread.is_alive() or time.monotonic() > deadline:
             raise RuntimeError('restart drill: the graph did not start')
         time.sleep(0.05)
-    start = time.time()
+    next_at = time.monotonic() + first_kill
     killed = {}
-    for name, at in kills:
-        time.sleep(max(0.0, start + at - time.time()))
+    for name in kills:
+        if not _sleep_until(next_at, thread):
+            break
         pid = _pid_of(name, run_dir)
         if pid is None:
             raise RuntimeError(f'restart drill: no {name} process')
         os.kill(pid, signal.SIGKILL)
         killed[name] = time.time_ns()
-    thread.join(duration + 120)
+        back = _back_running(launcher, name, thread, timeout=60.0)
+        next_at = (back if back is not None else time.monotonic()) + hold
+    if _sleep_until(next_at, thread):
+        launcher.request_stop('restart drill: done')
+    thread.join(max_duration + 120)
+    if 'result' not in out:
+        raise RuntimeError('restart drill: the launch did not end')
     result = out['result']
     settings = settings_for_bag(str(bag_dir))
     run = read_run(str(bag_dir), settings)
     t0 = int(run['stamps'][0])
     thrust, statuses = read_restart_bag(bag_dir)
-    error = np.abs(run['eta'] - run['eta_d'])
+    eta = run['eta'].copy()
+    eta[:, 3:] = unwrap_to(eta[:, 3:], run['eta_d'][:, 3:])
+    error = np.abs(eta - run['eta_d'])
     sigma = np.asarray(settings['ppsmc.sigma_a'], float)
     report = {}
     ends = list(killed.values())[1:] + [int(run['stamps'][-1])]
@@ -281,6 +320,7 @@ def restart_drill(config, work_dir, domain_id, duration=36.0,
             'commands_again_after_s': None if resumed is None else round((resumed - kill) * 1e-9,
                                                                          2),
             'inside_sigma_after_return_s': None if settle is None else round(settle, 2),
+            'segment_s': None if resumed is None else round((end - resumed) * 1e-9, 2),
             't_a_s': float(np.max(settings['ppsmc.t_a'])),
             'errors_while_gone': [f'{n}: {m}' for n, m in errors_gone][:6],
             'peak_position_error_m': round(float(error[in_outage, :3].max()), 3),
