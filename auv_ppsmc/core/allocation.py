@@ -10,6 +10,8 @@ command by the largest ``u_i / limit_i`` (the limit of u_i's sign; keeps the wre
 the default) or clips each thruster to its limits.
 """
 
+import struct
+
 import numpy as np
 
 from auv_ppsmc.core import frames
@@ -120,6 +122,9 @@ class ThrusterFault:
         return self._with(base, t >= self.detected_s)
 
 
+_PACK6 = struct.Struct('6d').pack_into      # six floats into a (1, 6) float64 buffer
+
+
 class Allocator:
     """Wrench -> thruster forces; finite, within limits, failed thrusters at zero.
 
@@ -175,11 +180,11 @@ class Allocator:
         return allocate_batch(tau, *self._kernel_arrays())
 
     def allocate_one(self, tau):
-        """:meth:`allocate` for six floats (a node's per-tick path: one numpy assignment and
-        one kernel call): (u (n,), achieved (6,), ratio as a float)."""
-        self._one[0] = tau
+        """:meth:`allocate` for six floats, in floats (a node's per-tick path: one kernel call
+        and no numpy operation, docs/realtime.md): (u list of n, achieved list of 6, ratio)."""
+        _PACK6(self._one, 0, *tau)
         u, achieved, ratio = allocate_batch(self._one, *self._kernel_arrays())
-        return u[0], achieved[0], float(ratio[0])
+        return u.tolist()[0], achieved.tolist()[0], ratio.tolist()[0]
 
     def _kernel_arrays(self):
         """The kernel's arguments after tau, made once per (b, pinv, failed)."""

@@ -32,6 +32,8 @@ acts per axis, so the kernel below loops over (sample, axis) and then over the s
 
 from dataclasses import dataclass, fields
 
+import math
+
 import numpy as np
 
 from auv_ppsmc.core._jit import as_batch, njit, rows
@@ -229,8 +231,8 @@ class Aftsmdo:
         if self._steps_cache[0] != key:
             n = int(g.substeps)
             h = dt / n
-            self._steps_cache = (key, (n, float(h), float(np.exp(-h / g.epsilon)),
-                                       float(np.exp(-g.k1 * h))))
+            self._steps_cache = (key, (n, float(h), math.exp(-h / g.epsilon),
+                                       math.exp(-g.k1 * h)))
         return self._steps_cache[1]
 
     def _packed_state(self, batch, n_rows):

@@ -30,10 +30,13 @@ class Helix:
                 [r * w * c, -r * w * s, self.z_rate * one, zero, zero, self.yaw_rate * one],
                 [-r * w * w * s, -r * w * w * c, zero, zero, zero, zero])
 
+    def at(self, t):
+        """The three 6-lists of floats at one time t (the reference node's path: no numpy)."""
+        return self._terms(float(t), math.sin, math.cos, 0.0, 1.0)
+
     def __call__(self, t):
-        if np.ndim(t) == 0:                 # one time (the reference node): no numpy temporaries
-            terms = self._terms(float(t), math.sin, math.cos, 0.0, 1.0)
-            return tuple(np.array(v) for v in terms)
+        if np.ndim(t) == 0:
+            return tuple(np.array(v) for v in self.at(t))
         t = np.asarray(t, float)
         terms = self._terms(t, np.sin, np.cos, np.zeros_like(t), np.ones_like(t))
         return tuple(np.stack(v, -1) for v in terms)

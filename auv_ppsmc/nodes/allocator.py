@@ -147,14 +147,15 @@ class AllocatorNode(GraphNode):
         stamp_ns = max(int(stamp_ns), self.last_out_ns + 1)          # never back in time
         self.last_out_ns = stamp_ns
         u, achieved, ratio = self.allocator.allocate_one(tau)
-        if not math.isfinite(float(u.sum() + achieved.sum())):       # every element finite
+        if not math.isfinite(sum(u) + sum(achieved)):                # every element finite
             self.diag.increment('nonfinite_output')
             self.set_fault('output', Diagnostics.ERROR, 'non-finite allocation: zero thrust')
             u, achieved, ratio = self.allocator.allocate_one(ZERO6)
         self.diag.set_value('saturation', ratio)
         self.send('thrust', self.pub_thrust, array_bytes(u, self.label))
         if self.bank is not None:
-            self.send('pwm', self.pub_pwm, pwm_msg(self.bank.pulse_widths(u), self.pwm_label))
+            widths = self.bank.pulse_widths(np.asarray(u))
+            self.send('pwm', self.pub_pwm, pwm_msg(widths, self.pwm_label))
         self.send('wrench_achieved', self.pub_achieved, vec6_bytes(achieved, stamp_ns))
         if self.analysis_due('saturation'):
             self.send('saturation', self.pub_saturation, encode_float64(ratio))

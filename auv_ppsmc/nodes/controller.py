@@ -14,6 +14,8 @@ reference (carried to its stamp) and estimate within the grace time; past it one
 command, ERROR, and a transient restart when data returns. Details: docs/node_graph.md.
 """
 
+import math
+import struct
 import sys
 
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
@@ -45,6 +47,8 @@ MSG_TYPES = {'pose': PoseStamped, 'twist': TwistStamped, 'state_pose': PoseStamp
              'state_twist': TwistStamped, 'reference_pose': PoseStamped,
              'reference_twist': TwistStamped, 'reference_accel': AccelStamped,
              'estimate': WrenchStamped}
+
+_PACK36 = struct.Struct('36d').pack_into      # the six rows of Ppsmc.step_packed's input
 
 
 def control_loop_check(settings):
@@ -78,13 +82,17 @@ def _reference_at(h, eta_d, eta_d_dot, eta_d_ddot):
 
 
 def sliding_vector(info):
-    """(label, values) of the sliding variables in the law's ``info``."""
-    names, parts = [], []
+    """(label, values) of the sliding variables in the law's ``info``: six floats per entry
+    (a scalar repeated), a non-finite one as 0 (lists: no numpy operation per element)."""
+    names, values = [], []
     for key in SLIDING_KEYS:
         if key in info:
-            parts.append(np.broadcast_to(np.asarray(info[key], float), (6,)))
-            names += [f'{key}.{a}' for a in AXES]
-    values = np.concatenate(parts) if parts else np.zeros(0)
+            a = np.asarray(info[key], float)
+            row = [a.item()] * 6 if a.ndim == 0 else a.reshape(-1).tolist()
+            if len(row) != 6:
+                row = np.broadcast_to(a, (6,)).tolist()
+            values += [x if math.isfinite(x) else 0.0 for x in row]
+            names += [f'{key}.{axis}' for axis in AXES]
     return array_label('sliding', names), values
 
 
@@ -274,8 +282,10 @@ class ControllerNode(GraphNode):
                 parts['reference_accel'].values)
         due = self.analysis_due('sliding')
         if hasattr(self.law, 'step_packed'):       # PP-SMC: one kernel call
-            self.packed[:] = rows + ((estimate.values if estimate else ZERO6),)
+            _PACK36(self.packed, 0, *eta, *rows[1], *eta_d, *rows[3], *rows[4],
+                    *(estimate.values if estimate else ZERO6))   # no numpy operation
             tau, code = self.law.step_packed(t, h, self.packed, estimate is not None)
+            tau = tau.tolist()
             info = self.law.packed_info() if code & VIOLATED or due else None
             self.report_funnels(t, info if code & VIOLATED else None)
             self.publish_outputs(stamp, tau, not code & NONFINITE, info if due else None)
@@ -336,7 +346,6 @@ class ControllerNode(GraphNode):
         self.note_latency(stamp)
         if info is not None:
             label, values = sliding_vector(info)
-            values = np.where(np.isfinite(values), values, 0.0)
             self.send('sliding', self.pub_sliding, array_bytes(values, label))
         if self.has_fault('dropped'):
             self.refresh_status()

@@ -12,6 +12,7 @@ within it integrated in one-period steps, past it a reset. Details: docs/node_gr
 """
 
 from collections import deque
+import struct
 import sys
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
@@ -32,6 +33,8 @@ from auv_ppsmc.ros.topics import DATA_DEPTH, tick_dt
 
 GROUPS = ['rate_hz', 'observer.', 'estimator.', 'vehicle.', 'stability.policy']
 STATE_LABEL = array_label('observer', [f'{f}.{a}' for f in ObserverState.labels() for a in AXES])
+
+_PACK30 = struct.Struct('30d').pack_into      # Aftsmdo.step_measured's five rows
 
 
 def observer_check(settings):
@@ -199,7 +202,8 @@ class ObserverNode(GraphNode):
         stamp, eta_m, nu_m = state
         dt = self._one_call(stamp, tau)
         if dt:                                 # real time, one period: one kernel call
-            self.measured[:] = (self.prev[1], self.prev[2], eta_m, nu_m, tau)
+            _PACK30(self.measured, 0, *self.prev[1], *self.prev[2], *eta_m, *nu_m,
+                    *tau)                      # rows MEASURED, no numpy operation
             _, force, eta_dot, finite = self.observer.step_measured(
                 dt, self.measured, self.nominal.model)
             self.prev = state

@@ -17,6 +17,7 @@ that passed with each thrust applied from its arrival. Details: docs/node_graph.
 
 from collections import deque
 import math
+import struct
 import sys
 import time
 
@@ -42,6 +43,7 @@ from auv_ppsmc.ros.topics import DATA_DEPTH, latched_qos, RECORDER, tick_stamp_n
 
 GROUPS = ['rate_hz', 'duration_s', 'plant.', 'vehicle.', 'uncertainty.', 'initial.',
           'disturbance.', 'noise.', 'sensors.', 'thrusters.', 'faults.']
+_PACK6 = struct.Struct('6d').pack_into
 STATE_LABEL = array_label('state', list(AXES) + ['u', 'v', 'w', 'p', 'q', 'r'])
 MODEL_GROUPS = ('plant', 'vehicle', 'uncertainty', 'disturbance')
 
@@ -76,6 +78,7 @@ class PlantSimNode(GraphNode):
         self.first_timer_ns = None       # real time: steady time of the first state
         self.x_ns = None                 # real time: steady time the state x is at
         self._held_wrench = (None, None)  # real time: (key, B u) of the held thrust
+        self._b_cache = (None, None)      # real time: (B, B as lists)
         self.tick_wall = None
         self.peers_ready = set()
         self.peers_sim_time = {}
@@ -261,8 +264,8 @@ class PlantSimNode(GraphNode):
         if callable(tau_applied):
             tau_applied = tau_applied()
         theta = self.plant.lumped_disturbance(t, x, tau_applied, self.nominal)
-        force = self.nominal.body_force_from_earth_acceleration(x[:6], theta)
-        if np.all(np.isfinite(force)):
+        force = self.nominal.body_force_from_earth_acceleration(x[:6], theta).tolist()
+        if math.isfinite(sum(force)):
             self.send('true_disturbance', self.pub_theta, vec6_bytes(force, stamp))
         else:
             self.diag.increment('nonfinite_output')
@@ -303,7 +306,7 @@ class PlantSimNode(GraphNode):
             self.first_timer_ns = self.x_ns = now
         self.last_timer_ns = now
         self.integrate_to(now)
-        if not np.all(np.isfinite(self.x)):
+        if not math.isfinite(sum(self.x.tolist())):      # every element (no numpy operation)
             self.finish(f'state non-finite at t = {self.scenario_time():.3f} s', Diagnostics.ERROR)
             return
         self.publish_state(self.now_ns())
@@ -329,13 +332,24 @@ class PlantSimNode(GraphNode):
 
     def held_wrench(self, live=True):
         """Real time: the wrench of the held thrust (zero when not ``live``), computed once per
-        thrust and failure state."""
+        thrust and failure state (in floats: no numpy operation on the per-tick path)."""
         u, received = self.held
         failed = self.failed_now()
         key = (received if live else None, failed.tobytes())     # one thrust: its arrival
         if self._held_wrench[0] != key:
-            self._held_wrench = (key, self.applied_wrench(u if live else np.zeros_like(u)))
+            wrench = np.zeros(6)
+            if live:
+                rows = self._b_rows()
+                used = [0.0 if f else x for x, f in zip(u.tolist(), failed.tolist())]
+                _PACK6(wrench, 0, *(sum(c * x for c, x in zip(row, used)) for row in rows))
+            self._held_wrench = (key, wrench)
         return self._held_wrench[1]
+
+    def _b_rows(self):
+        """B (6, n) as lists of floats, made once per B."""
+        if self._b_cache[0] is not self.b:
+            self._b_cache = (self.b, self.b.tolist())
+        return self._b_cache[1]
 
     def _held_at(self, steady_ns):
         """Real time: the thrust held at steady time ``steady_ns`` (zero once stale)."""

@@ -55,8 +55,13 @@ class ReferenceNode(GraphNode):
             self.origin_ns = stamp
             self.diag.set_value('time_origin_ns', stamp)
         t = scenario_time(stamp, self.origin_ns, self.dt)
-        eta_d, eta_d_dot, eta_d_ddot = (np.asarray(v, float) for v in self.reference(t))
-        if not math.isfinite(float(eta_d.sum() + eta_d_dot.sum() + eta_d_ddot.sum())):
+        at = getattr(self.reference, 'at', None)          # one time in floats (Helix)
+        if at is not None:
+            eta_d, eta_d_dot, eta_d_ddot = at(t)
+        else:
+            eta_d, eta_d_dot, eta_d_ddot = (np.asarray(v, float).tolist()
+                                            for v in self.reference(t))
+        if not math.isfinite(sum(eta_d) + sum(eta_d_dot) + sum(eta_d_ddot)):
             self.diag.increment('nonfinite_output')
             self.set_fault('output', Diagnostics.ERROR, f'non-finite reference at t = {t}')
             return

@@ -97,6 +97,9 @@ def pose_to_eta(msg, psi_hint=None):
 
 def _vec6(values):
     """Six floats of an array or sequence (ValueError otherwise)."""
+    if type(values) in (list, tuple) and len(values) == 6 and all(
+            type(v) is float for v in values):
+        return values                       # the per-message path: no numpy
     if isinstance(values, np.ndarray) and values.shape == (6,):
         return values.astype(float, copy=False).tolist()
     v = np.asarray(values, dtype=float).reshape(-1)
@@ -169,6 +172,8 @@ def vec6_bytes(values, stamp_ns, frame_id=BODY_FRAME):
 
 def array_bytes(values, label):
     """The CDR bytes of :func:`array_msg` (Float64MultiArray, one labelled dimension)."""
+    if type(values) in (list, tuple):       # the per-message path: no numpy
+        return wire.encode_array(values, label)
     return wire.encode_array(np.asarray(values, dtype=float).reshape(-1).tolist(), label)
 
 

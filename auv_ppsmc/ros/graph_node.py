@@ -132,6 +132,8 @@ class GraphNode(Node):
         self.binding = ParameterBinding(self, groups, on_change=self._settings_changed,
                                         extra_check=self._check_candidate)
         self._run_rate = self.settings['rate_hz']
+        #: Control period 1 / rate_hz (s); rate_hz cannot change live (_check_candidate).
+        self.dt = 1.0 / self._run_rate
         self.validator = InputValidator(self.settings)
         sim_time = bool(self.get_parameter('use_sim_time').value)
         self.sim_time = sim_time
@@ -156,6 +158,9 @@ class GraphNode(Node):
                 True)).value)
         if not self.late_timeout_periods >= 0:
             raise ValueError('late_timeout_periods must be >= 0')
+        #: Age (ns) beyond which an input is stale: the grace time (both read-only).
+        self.stale_ns = int(self.stale_timeout_periods * self.dt * 1e9)
+        self._late_ns = self.late_timeout_periods * self.dt * 1e9
         period = int(self.declare_parameter(
             'analysis_period_ticks', ANALYSIS_PERIOD_TICKS, _describe(
                 'Real time: publish the analysis topics (' + ', '.join(
@@ -198,16 +203,6 @@ class GraphNode(Node):
     def settings(self):
         return self.binding.settings
 
-    @property
-    def dt(self):
-        """Control period 1 / rate_hz (s)."""
-        return 1.0 / self.settings['rate_hz']
-
-    @property
-    def stale_ns(self):
-        """Age (ns) beyond which an input is stale: the grace time."""
-        return int(self.stale_timeout_periods * self.dt * 1e9)
-
     def late_by(self, stamp_ns):
         """Real time: the age (ns, by the node's clock now) of the input stamped ``stamp_ns``
         if it is more than ``late_timeout_periods`` periods, else 0 (also when the check is off,
@@ -216,7 +211,7 @@ class GraphNode(Node):
         if self.lockstep or not self.late_timeout_periods:
             return 0
         age = self.now_ns() - stamp_ns
-        return age if age > self.late_timeout_periods * self.dt * 1e9 else 0
+        return age if age > self._late_ns else 0
 
     def skip_if_late(self, what, stamp_ns, counter):
         """True (counted in ``counter``, fault ``late`` WARN) when the input ``what`` stamped
@@ -321,32 +316,44 @@ class GraphNode(Node):
         of a Float64MultiArray, the float of a Float64."""
         received = f'received.{key}'
         count = wire.STAMPED_VALUES.get(msg_type)
-        decode = wire.stamped_decoder(count) if count is not None else None
         pose = msg_type is PoseStamped
-        diag, validator, now_ns = self.diag, self.validator, self.now_ns
+        diag, validator, now_ns, drop = self.diag, self.validator, self.now_ns, self.drop
 
-        def check(data):
-            if count is not None:
-                sample = decode(data)
-                return sample, validator.check_sample(key, sample, now_ns(), pose)
+        if count is not None:                  # stamped: the per-message path, one frame
+            decode, check_sample = wire.stamped_decoder(count), validator.check_sample
+
+            def checked(data):
+                diag.increment(received)
+                try:
+                    sample = decode(data)
+                except wire.WireError:
+                    drop(key, MALFORMED)
+                    return
+                why = check_sample(key, sample, now_ns(), pose)
+                if why is not None:
+                    drop(key, why)
+                    return
+                callback(sample)
+        else:
             if msg_type is Float64MultiArray:
-                sample = wire.decode_array(data)
-                return sample, validator.check_values(sample[1])
-            if msg_type is Float64:
-                sample = wire.decode_float64(data)
-                return sample, validator.check_values((sample,))
-            raise TypeError(f'GraphNode.subscribe: no decoder for {msg_type.__name__}')
+                decode, numbers = wire.decode_array, (lambda sample: sample[1])
+            elif msg_type is Float64:
+                decode, numbers = wire.decode_float64, (lambda sample: (sample,))
+            else:
+                raise TypeError(f'GraphNode.subscribe: no decoder for {msg_type.__name__}')
 
-        def checked(data):
-            diag.increment(received)
-            try:
-                sample, why = check(data)
-            except wire.WireError:
-                sample, why = None, MALFORMED
-            if why is not None:
-                self.drop(key, why)
-                return
-            callback(sample)
+            def checked(data):
+                diag.increment(received)
+                try:
+                    sample = decode(data)
+                except wire.WireError:
+                    drop(key, MALFORMED)
+                    return
+                why = validator.check_values(numbers(sample))
+                if why is not None:
+                    drop(key, why)
+                    return
+                callback(sample)
         return self.readiness.watch_reader(key, self.create_subscription(
             msg_type, name(key), checked, qos or data_qos(), raw=True))
 
