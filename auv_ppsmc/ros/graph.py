@@ -335,7 +335,8 @@ class LaunchOptions:
 
 class Launcher:
     """One run of the graph, in steps: :meth:`start`, :meth:`wait_until_ready`, :meth:`run`,
-    :meth:`drain`, :meth:`stop` (:meth:`execute` runs them all and always stops)."""
+    :meth:`drain`, :meth:`stop` (:meth:`execute` runs them all and always stops;
+    :meth:`request_stop` ends it early from another thread)."""
 
     def __init__(self, options):
         """Load and check the configuration (ConfigError before anything starts), write the
