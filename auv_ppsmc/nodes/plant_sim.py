@@ -204,10 +204,14 @@ class PlantSimNode(GraphNode):
         counts states)."""
         self.stamp = stamp
         self.recent_stamps.append(stamp)
-        eta_m, nu_m = self.sensor.measure(self.k * self.dt, self.x)
+        x = self.x.tolist()
+        if self.sensor.active:
+            eta_m, nu_m = self.sensor.measure(self.k * self.dt, self.x)
+        else:                           # exact navigation: the true state (as measure gives)
+            eta_m, nu_m = x[:6], x[6:]
         self.send('pose', self.pub_pose, pose_bytes(eta_m, stamp))
         self.send('twist', self.pub_twist, vec6_bytes(nu_m, stamp))
-        self.send('state', self.pub_state, array_bytes(self.x, STATE_LABEL))
+        self.send('state', self.pub_state, array_bytes(x, STATE_LABEL))
         self.diag.set_value('ticks', self.k + 1)
 
     def publish_tick(self):
