@@ -319,41 +319,30 @@ class GraphNode(Node):
         pose = msg_type is PoseStamped
         diag, validator, now_ns, drop = self.diag, self.validator, self.now_ns, self.drop
 
-        if count is not None:                  # stamped: the per-message path, one frame
-            decode, check_sample = wire.stamped_decoder(count), validator.check_sample
-
-            def checked(data):
-                diag.increment(received)
-                try:
-                    sample = decode(data)
-                except wire.WireError:
-                    drop(key, MALFORMED)
-                    return
-                why = check_sample(key, sample, now_ns(), pose)
-                if why is not None:
-                    drop(key, why)
-                    return
-                callback(sample)
+        stamped = count is not None
+        check_sample, check_values = validator.check_sample, validator.check_values
+        if stamped:                            # the per-message path: one frame, one unpack
+            decode, numbers = wire.stamped_decoder(count), None
+        elif msg_type is Float64MultiArray:
+            decode, numbers = wire.decode_array, (lambda sample: sample[1])
+        elif msg_type is Float64:
+            decode, numbers = wire.decode_float64, (lambda sample: (sample,))
         else:
-            if msg_type is Float64MultiArray:
-                decode, numbers = wire.decode_array, (lambda sample: sample[1])
-            elif msg_type is Float64:
-                decode, numbers = wire.decode_float64, (lambda sample: (sample,))
-            else:
-                raise TypeError(f'GraphNode.subscribe: no decoder for {msg_type.__name__}')
+            raise TypeError(f'GraphNode.subscribe: no decoder for {msg_type.__name__}')
 
-            def checked(data):
-                diag.increment(received)
-                try:
-                    sample = decode(data)
-                except wire.WireError:
-                    drop(key, MALFORMED)
-                    return
-                why = validator.check_values(numbers(sample))
-                if why is not None:
-                    drop(key, why)
-                    return
-                callback(sample)
+        def checked(data):
+            diag.increment(received)
+            try:
+                sample = decode(data)
+            except wire.WireError:
+                drop(key, MALFORMED)
+                return
+            why = (check_sample(key, sample, now_ns(), pose) if stamped
+                   else check_values(numbers(sample)))
+            if why is not None:
+                drop(key, why)
+                return
+            callback(sample)
         return self.readiness.watch_reader(key, self.create_subscription(
             msg_type, name(key), checked, qos or data_qos(), raw=True))
 
