@@ -1,5 +1,6 @@
 """Thrust allocation: B from geometry, B pinv(B) = I, limits, failures, finiteness."""
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -72,3 +73,18 @@ def test_failed_thrusters_produce_nothing_and_rest_still_full_rank():
 def test_non_finite_wrench_gives_zero_thrust():
     u, achieved, _ = make().allocate(np.array([np.nan, 0, 0, 0, np.inf, 0]))
     assert np.all(u == 0.0) and np.all(np.isfinite(achieved))
+
+
+@settings(max_examples=200, deadline=None)
+@given(tau=st.lists(st.floats(-2e3, 2e3), min_size=6, max_size=6),
+       mode=st.sampled_from(['scale', 'clip']), failed=st.sampled_from([(), (2,), (1, 6)]))
+def test_allocate_one_gives_the_floats_of_allocate(tau, mode, failed):
+    """The nodes' per-tick path (struct in, floats out) equals the array path, bit for bit."""
+    a = make(**{'thrusters.saturation': mode})
+    if failed:
+        a.set_failed([i in failed for i in range(8)])
+    u, achieved, ratio = a.allocate(np.array(tau))
+    u1, achieved1, ratio1 = a.allocate_one(tuple(tau))
+    assert all(type(v) is float for v in u1 + achieved1) and type(ratio1) is float
+    assert u1 == np.asarray(u).tolist() and achieved1 == np.asarray(achieved).tolist()
+    assert ratio1 == float(ratio)

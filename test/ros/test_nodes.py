@@ -462,3 +462,17 @@ def test_a_publish_racing_the_shutdown_is_dropped_quietly(ros_context):
         assert node.diag.value('published.thrust', 0) == sent
     finally:
         node.destroy_node()
+
+
+def test_sliding_vector_is_six_floats_per_entry_with_nonfinite_as_zero():
+    from auv_ppsmc.config import AXES
+    from auv_ppsmc.nodes.controller import sliding_vector
+    info = {'s1': np.array([1.0, np.nan, 2.0, np.inf, 4.0, 5.0]), 'lam': np.float64(0.5),
+            'violation': np.array([False, True] * 3), 'restarts': np.arange(6)}
+    label, values = sliding_vector(info)
+    assert all(type(v) is float for v in values)
+    assert values == [1.0, 0.0, 2.0, 0.0, 4.0, 5.0] + [0.5] * 6 + [0.0, 1.0] * 3 + \
+        [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    names = label.split(':', 1)[1].split(',')
+    assert names[:6] == [f's1.{a}' for a in AXES] and names[6] == f'lam.{AXES[0]}'
+    assert len(names) == len(values)
