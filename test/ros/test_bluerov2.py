@@ -157,13 +157,17 @@ def test_driver_meets_the_contract_sends_pwm_and_stops_safely(harness, ardusub):
         n_before = len(fake.overrides)
     r.node.close()
     deadline = time.monotonic() + 5.0
-    while time.monotonic() < deadline and (fake.armed or len(fake.overrides) < n_before + 2):
+    while time.monotonic() < deadline and (fake.armed or fake.last_thrusters() != [0] * 8):
         time.sleep(0.01)
     assert not fake.armed
     with fake.lock:
         after = [fake.thrusters(o) for _, o in fake.overrides[n_before:]]
         disarms = [c for c in fake.commands if c[0] == 400 and c[1] == 0.0]
-    assert after[0] == [1500] * 8 and after[-1] == [0] * 8 and disarms
+    # a copy of the last command sent before the close may still be in flight (UDP); after
+    # it: neutral, then the channels released, and nothing else
+    stop = after.index([1500] * 8)
+    assert all(o == command for o in after[:stop]), after
+    assert after[stop:] == [[1500] * 8, [0] * 8] and disarms, after
 
 
 def test_driver_refuses_lockstep_and_bad_channels(ros_context):
