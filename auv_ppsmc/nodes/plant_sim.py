@@ -78,7 +78,6 @@ class PlantSimNode(GraphNode):
         self.first_timer_ns = None       # real time: steady time of the first state
         self.x_ns = None                 # real time: steady time the state x is at
         self._held_wrench = (None, None)  # real time: (key, B u) of the held thrust
-        self._b_cache = (None, None)      # real time: (B, B as lists)
         self.tick_wall = None
         self.peers_ready = set()
         self.peers_sim_time = {}
@@ -199,12 +198,12 @@ class PlantSimNode(GraphNode):
 
     # --- one tick ----------------------------------------------------------------------------
 
-    def publish_state(self, stamp):
+    def publish_state(self, stamp, x=None):
         """Pose and twist (the critical path), then the true state (state k: the sensor model
-        counts states)."""
+        counts states); ``x``: the state as floats, when the caller has it."""
         self.stamp = stamp
         self.recent_stamps.append(stamp)
-        x = self.x.tolist()
+        x = self.x.tolist() if x is None else x
         if self.sensor.active:
             eta_m, nu_m = self.sensor.measure(self.k * self.dt, self.x)
         else:                           # exact navigation: the true state (as measure gives)
@@ -310,10 +309,11 @@ class PlantSimNode(GraphNode):
             self.first_timer_ns = self.x_ns = now
         self.last_timer_ns = now
         self.integrate_to(now)
-        if not math.isfinite(sum(self.x.tolist())):      # every element (no numpy operation)
+        x = self.x.tolist()
+        if not math.isfinite(sum(x)):                    # every element (no numpy operation)
             self.finish(f'state non-finite at t = {self.scenario_time():.3f} s', Diagnostics.ERROR)
             return
-        self.publish_state(self.now_ns())
+        self.publish_state(self.now_ns(), x)
         self.publish_disturbance(self.scenario_time(), self.x, self.stamp,
                                  lambda: self.applied_wrench(self._held_at(now)))
         if now - self.first_timer_ns >= self.settings['duration_s'] * 1e9 - self.dt * 0.5e9:
@@ -343,17 +343,11 @@ class PlantSimNode(GraphNode):
         if self._held_wrench[0] != key:
             wrench = np.zeros(6)
             if live:
-                rows = self._b_rows()
+                rows = self.b.tolist()
                 used = [0.0 if f else x for x, f in zip(u.tolist(), failed.tolist())]
                 _PACK6(wrench, 0, *(sum(c * x for c, x in zip(row, used)) for row in rows))
             self._held_wrench = (key, wrench)
         return self._held_wrench[1]
-
-    def _b_rows(self):
-        """B (6, n) as lists of floats, made once per B."""
-        if self._b_cache[0] is not self.b:
-            self._b_cache = (self.b, self.b.tolist())
-        return self._b_cache[1]
 
     def _held_at(self, steady_ns):
         """Real time: the thrust held at steady time ``steady_ns`` (zero once stale)."""

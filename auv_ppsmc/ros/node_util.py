@@ -47,6 +47,19 @@ TEARDOWN_TIMEOUT_S = 5.0
 _SHUTDOWN_RACE = (RuntimeError,)
 
 
+def publish_unless_shut_down(publisher, msg, context):
+    """Publish ``msg``; False, nothing sent, when ``context`` is already shut down (a signal's
+    race with a callback: rclpy raises "publisher's context is invalid", which the executor
+    would log as FATAL). Any other failure is raised."""
+    try:
+        publisher.publish(msg)
+    except _SHUTDOWN_RACE:
+        if context.ok():
+            raise
+        return False
+    return True
+
+
 def create_executor(context=None, kind=None):
     """A new executor for ``context``: ``kind`` 'events' or 'single' (default: from the env)."""
     kind = kind or os.environ.get(EXECUTOR_ENV) or 'events'
@@ -387,11 +400,7 @@ class Diagnostics:
         msg = DiagnosticArray()
         msg.header.stamp = self._node.get_clock().now().to_msg()
         msg.status = [self.status()]
-        try:
-            self._publisher.publish(msg)
-        except _SHUTDOWN_RACE:
-            if self._node.context.ok():
-                raise
+        if not publish_unless_shut_down(self._publisher, msg, self._node.context):
             return False
         self._last_publish_ns = now
         return True
