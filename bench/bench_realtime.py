@@ -39,6 +39,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / 'test'))            # the test tooling
 
+from auv_ppsmc.nodes.recorder import DEFAULT_POLL_PERIOD  # noqa: E402
 from auv_ppsmc.ros import graph  # noqa: E402
 from tooling.procs import pids_with, plant_started  # noqa: E402
 from bench_graph import sleep_loop_jitter  # noqa: E402 (bench/ is the script's folder)
@@ -105,7 +106,8 @@ def start_floor(options, domain, rate=100.0, transport=True):
     procs = {}
     for role in ROLE_ORDER:
         procs[role] = subprocess.Popen(
-            [sys.executable, NOOP, role, '--rate', str(rate)] + options,
+            [sys.executable, NOOP, role, '--rate', str(rate),
+             '--poll-period', str(DEFAULT_POLL_PERIOD)] + options,
             env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         time.sleep(0.3)
     return procs

@@ -22,7 +22,8 @@ Roles and their topics (``--topics full``: every per-tick topic of the real-time
 default); ``--io bytes`` publishes serialized bytes and takes raw bytes (the cheapest rclpy
 offers). ``--executor events|single`` as ``auv_ppsmc.ros.node_util``; ``--recorder spin``
 uses ``rclpy.spin`` (a SingleThreadedExecutor) for the recorder, ``poll`` takes every
-subscription's messages every 20 ms without waiting on them. ``--priority P``: SCHED_FIFO P for
+subscription's messages every ``--poll-period`` s (default 0.1, the product recorder's
+``poll_period``) without waiting on them. ``--priority P``: SCHED_FIFO P for
 the control chain's roles, as the product's ``--real-time`` launch. On SIGINT each role prints
 one JSON line of its counters and exits.
 """
@@ -184,6 +185,9 @@ def main(argv=None):
     parser.add_argument('--io', choices=('objects', 'bytes'), default='objects')
     parser.add_argument('--executor', choices=('events', 'single'), default='events')
     parser.add_argument('--recorder', choices=('spin', 'events', 'poll'), default='spin')
+    parser.add_argument('--poll-period', type=float, default=0.1,
+                        help='--recorder poll: seconds between takes (the recorder node\'s '
+                             'poll_period default)')
     parser.add_argument('--work-us', type=float, default=0.0,
                         help='busy Python work per trigger in every role (calibration)')
     parser.add_argument('--extra', choices=('none', 'timer', 'reset'), default='none',
@@ -207,7 +211,7 @@ def main(argv=None):
     if mode == 'poll':
         handles = [(s.handle, s.msg_type) for s in node.subs]
         while not stop:
-            time.sleep(0.02)
+            time.sleep(args.poll_period)
             for handle, cls in handles:
                 while handle.take_message(cls, True) is not None:
                     node.taken += 1

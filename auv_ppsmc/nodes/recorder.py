@@ -5,8 +5,9 @@ Subscribes: the ``topics`` it is given (``name`` or ``name:pkg/msg/Type``) and, 
 received.
 Publishes: ``/diagnostics`` (its message counts).
 Parameters: ``bag_path`` (required; must not exist or be empty), ``topics``, ``discover``
-(true), ``discover_prefix`` (''), ``flush_period`` (0.1 s: the most a SIGKILL loses),
-``poll_period`` (0.02 s: take every waiting message that often; 0: a callback per message).
+(true), ``discover_prefix`` (''), ``flush_period`` (0.1 s), ``poll_period`` (0.1 s: take and
+write every waiting message that often, then flush if due; 0: a callback per message). A
+SIGKILL loses at most about max(poll_period, flush_period).
 Diagnostics: ``messages``, ``write_errors``, ``flushed``, a count per topic.
 Modes: log time is the receive time on the node clock (sim time with ``use_sim_time``). The
 bag is readable after every flush and closed on any stop: docs/recording.md.
@@ -43,7 +44,7 @@ DEFAULT_TOPICS = list(WELL_KNOWN_TYPES)
 DISCOVERY_PERIOD = 0.5
 DIAGNOSTICS_PERIOD = 1.0
 DATA_DEPTH = 1000
-DEFAULT_POLL_PERIOD = 0.02
+DEFAULT_POLL_PERIOD = 0.1
 #: /clock values kept to map reception times to sim time (polling with use_sim_time).
 CLOCK_HISTORY = 2000
 ROSOUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -119,13 +120,15 @@ class Recorder(Node):
         self._clock_received, self._clock_values = [], []     # polling: wall -> sim time
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        if self._poll_period > 0:
-            self._poll_timer = self.create_timer(self._poll_period, self.poll, clock=steady)
+        if self._poll_period > 0:     # one timer takes, writes and flushes
+            self._poll_timer = self.create_timer(self._poll_period, self._record_waiting,
+                                                 clock=steady)
+        else:
+            self._flush_timer = self.create_timer(
+                max(self.get_parameter('flush_period').value, 0.01), self._flush, clock=steady)
         self._discovery_timer = self.create_timer(DISCOVERY_PERIOD, self._tick, clock=steady)
         self._diagnostics_timer = self.create_timer(
             DIAGNOSTICS_PERIOD, self.publish_diagnostics, clock=steady)
-        self._flush_timer = self.create_timer(
-            max(self.get_parameter('flush_period').value, 0.01), self._flush, clock=steady)
         for topic, type_name in self._wanted.items():
             if type_name:
                 self._subscribe(topic, type_name)
@@ -146,7 +149,8 @@ class Recorder(Node):
         self.declare_parameter('flush_period', DEFAULT_FLUSH_PERIOD, describe(
             'Seconds between bag flushes: the most a SIGKILL can lose.'))
         self.declare_parameter('poll_period', DEFAULT_POLL_PERIOD, describe(
-            'Seconds between takes of every waiting message (0: a callback per message).'))
+            'Seconds between takes of every waiting message, each followed by a flush if due '
+            '(0: a callback per message and a flush timer).'))
 
     # -- subscriptions
 
@@ -220,6 +224,14 @@ class Recorder(Node):
         """Steady timer: flush what arrived since the last flush (a lull loses nothing)."""
         if not self._closed:
             self._bag.flush_if_due()
+
+    def _record_waiting(self) -> None:
+        """Poll timer: take and write what waits, then flush if due; half a poll period early
+        counts as due, so that a flush period equal to the poll period flushes at every poll
+        whatever the timer's jitter."""
+        self.poll()
+        if not self._closed:
+            self._bag.flush_if_due(early=0.5 * self._poll_period)
 
     # -- recording
 

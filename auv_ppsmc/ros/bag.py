@@ -533,11 +533,12 @@ class BagWriter:
 
     # -- durability
 
-    def flush_if_due(self, log_time_ns: Optional[int] = None) -> bool:
-        """Flush if ``flush_period`` of wall-clock or log time passed since the last flush."""
+    def flush_if_due(self, log_time_ns: Optional[int] = None, early: float = 0.0) -> bool:
+        """Flush if ``flush_period`` of wall-clock or log time passed since the last flush
+        (of wall-clock time: ``flush_period - early`` s, for a caller on a timer)."""
         if self._closed or not self._pending:
             return False
-        wall_due = time.monotonic() - self._last_flush_wall >= self._flush_period
+        wall_due = time.monotonic() - self._last_flush_wall >= self._flush_period - early
         log_due = (log_time_ns is not None and self._last_flush_log is not None
                    and log_time_ns - self._last_flush_log >= self._flush_period_ns)
         if wall_due or log_due:
