@@ -160,11 +160,18 @@ class InputValidator:
         """The same for a decoded stamped message (:class:`auv_ppsmc.ros.wire.Sample`); a pose's
         values end with its quaternion (x, y, z, w)."""
         values = sample.values
-        why = self._numbers(peak_of(values))
-        if why is None and pose:
+        if math.isfinite(sum(values)):        # every value finite (else peak_of decides)
+            peak = max(map(abs, values)) if values else 0.0
+        else:
+            peak = peak_of(values)
+            if not math.isfinite(peak):
+                return NON_FINITE
+        if peak > self.max_abs:
+            return MAGNITUDE
+        if pose:
             why = quaternion_problem(*values[3:7], self.tolerance, self.sin_limit)
-        if why is not None:
-            return why
+            if why is not None:
+                return why
         return self._stamp(key, sample.sec, sample.nanosec, now_ns)
 
     def check_values(self, values):

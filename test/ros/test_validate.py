@@ -3,13 +3,15 @@ and in a node: a bad message is dropped, counted by reason and named in a WARN s
 
 import math
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray
 
 from auv_ppsmc.config import load_settings
-from auv_ppsmc.ros import validate
+from auv_ppsmc.ros import validate, wire
 from auv_ppsmc.ros.convert import eta_to_pose, vec6_to_twist, vec6_to_wrench
 from auv_ppsmc.ros.validate import InputValidator
 
@@ -47,6 +49,41 @@ def test_bad_numbers(checker, field, value, reason):
     array = Float64MultiArray(data=[0.0] * 7 + [value])
     assert checker.check('thrust', array, NOW) == reason
     assert checker.last_stamp == {}                     # nothing accepted, nothing remembered
+
+
+NUMBER = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-3e6, 3e6),
+                   st.floats(-1.5, 1.5), st.sampled_from([1e308, -1e308, 0.5, 1.0]))
+MESSAGE = st.tuples(st.booleans(), st.lists(NUMBER, min_size=7, max_size=7),
+                    st.integers(-2, 150), st.integers(0, 2 * S))
+
+
+def _message(is_pose, values, sec, nanosec):
+    if is_pose:
+        msg = PoseStamped()
+        p, o = msg.pose.position, msg.pose.orientation
+        p.x, p.y, p.z, o.x, o.y, o.z, o.w = values
+    else:
+        msg = TwistStamped()
+        t = msg.twist
+        t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = values[:6]
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    return msg
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(MESSAGE, min_size=1, max_size=5))
+def test_check_sample_of_the_bytes_gives_what_check_gives_of_the_message(messages):
+    """The per-message path (decoded CDR, GraphNode.subscribe) drops exactly what the check of
+    the message object drops, for the same reason, in a sequence (stamps remembered)."""
+    settings_ = load_settings([])
+    on_objects, on_samples = InputValidator(settings_), InputValidator(settings_)
+    for is_pose, values, sec, nanosec in messages:
+        msg = _message(is_pose, values, sec, nanosec)
+        key = 'pose' if is_pose else 'twist'
+        sample = wire.decode_stamped(serialize_message(msg), 7 if is_pose else 6)
+        assert (on_samples.check_sample(key, sample, NOW, is_pose)
+                == on_objects.check(key, msg, NOW))
+    assert on_samples.last_stamp == on_objects.last_stamp
 
 
 def test_quaternion_and_pitch(checker):
