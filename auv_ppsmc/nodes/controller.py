@@ -14,6 +14,7 @@ reference (carried to its stamp) and estimate within the grace time; past it one
 command, ERROR, and a transient restart when data returns. Details: docs/node_graph.md.
 """
 
+from functools import partial
 import math
 import struct
 import sys
@@ -117,11 +118,12 @@ class ControllerNode(GraphNode):
         self.commanding = False          # real time: a command since the last stop
         self.last_state_stamp = None     # real time: stamp of the newest complete state
         self.join = None
+        self._state_keys = self._needed = ()
         self._make_join()
         self.pub_sliding = self.publisher('sliding', Float64MultiArray)
         self.pub_command = self.publisher('wrench_command', WrenchStamped)
         for key, msg_type in MSG_TYPES.items():
-            self.subscribe(key, msg_type, lambda m, k=key: self.on_input(k, m))
+            self.subscribe(key, msg_type, partial(self.on_input, key))
         self._check_stability(self.settings)
         self.watchdog = None
         self.diag.set_value('resets', 0)
@@ -156,6 +158,8 @@ class ControllerNode(GraphNode):
     def _make_join(self):
         """The join of the inputs the law needs; a live change keeps what is pending (a set
         completed by dropping the estimate is computed at once)."""
+        self._state_keys = self.state_keys       # the per-message path reads these two
+        self._needed = REFERENCE + (('estimate',) if self.uses_estimate else ())
         if self.join is None:
             self.join = StampJoin(self._join_inputs())
             return
@@ -190,10 +194,11 @@ class ControllerNode(GraphNode):
 
     def on_input(self, key, msg):
         stamp = msg.stamp_ns
-        if not self.lockstep and key not in self.state_keys:
-            self.latest[key] = (stamp, msg)
-            return
-        if key in self.state_keys and self.skip_if_late(key, stamp, 'late_states'):
+        if key not in self._state_keys:
+            if not self.lockstep:
+                self.latest[key] = (stamp, msg)
+                return
+        elif self.skip_if_late(key, stamp, 'late_states'):
             self.late_skipped += 1       # real time: a state that waited too long is not used
             return
         if key not in self.join.inputs:
@@ -209,18 +214,26 @@ class ControllerNode(GraphNode):
 
     def _fresh_inputs(self, stamp, parts):
         """Real time: the state plus the newest other inputs if fresh, else None (stale)."""
-        needed = REFERENCE + (('estimate',) if self.uses_estimate else ())
-        never = [k for k in needed if k not in self.latest]
+        latest, oldest = self.latest, stamp - self.stale_ns
+        fresh = dict(parts)
+        for k in self._needed:
+            entry = latest.get(k)
+            if entry is None or entry[0] < oldest:
+                return self._not_fresh(stamp)
+            fresh[k] = entry[1]
+        self.clear_fault('inputs')
+        return fresh
+
+    def _not_fresh(self, stamp):
+        """Real time: an input never seen (WARN, waiting) or stale (ERROR, no command)."""
+        never = [k for k in self._needed if k not in self.latest]
         if never:
             self.needs_reset = True
             self.set_fault('inputs', Diagnostics.WARN, 'waiting for ' + ', '.join(never))
             return None
-        stale = [k for k in needed if stamp - self.latest[k][0] > self.stale_ns]
-        if stale:
-            self.lose('inputs', 'stale input: ' + ', '.join(stale) + ': no command')
-            return None
-        self.clear_fault('inputs')
-        return dict(parts, **{k: self.latest[k][1] for k in needed})
+        stale = [k for k in self._needed if stamp - self.latest[k][0] > self.stale_ns]
+        self.lose('inputs', 'stale input: ' + ', '.join(stale) + ': no command')
+        return None
 
     def feed_watchdog(self):
         """Real time: a complete state arrived (the watchdog starts with the first one)."""
