@@ -17,6 +17,7 @@ from collections import namedtuple
 from contextlib import contextmanager
 import ctypes
 import faulthandler
+import gc
 import os
 import signal
 import sys
@@ -195,6 +196,7 @@ def _run(node_factory, args, signals, teardown_timeout, executor_kind=None):
         for node in nodes:
             executor.add_node(node)
             node.get_logger().info('started')
+        freeze_start_up_objects()
         spin(executor, stop=lambda: signals.requested)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -207,6 +209,15 @@ def _run(node_factory, args, signals, teardown_timeout, executor_kind=None):
             destroy_nodes(nodes)
             rclpy.try_shutdown()
     return 0
+
+
+def freeze_start_up_objects():
+    """Collect once, then move every object alive (the start-up's: modules, numba, rclpy,
+    ~130 000 in a node) out of the garbage collector's reach (``gc.freeze``): a full
+    collection then walks only what the loop made since, where it walked them all (34 ms
+    measured in one node: 3 periods' stall at a random tick). docs/realtime.md."""
+    gc.collect()
+    gc.freeze()
 
 
 @contextmanager

@@ -23,6 +23,7 @@ pytestmark = pytest.mark.timeout(60)
 
 NODE_SCRIPT = textwrap.dedent('''
     import atexit
+    import gc
     import os
     import sys
     import time
@@ -45,7 +46,8 @@ NODE_SCRIPT = textwrap.dedent('''
         def tick(self):
             self.ticks += 1
             if self.ticks == 3:
-                print('ticking', self.binding.settings['rate_hz'], flush=True)
+                print('ticking', self.binding.settings['rate_hz'], 'frozen',
+                      gc.get_freeze_count(), flush=True)
             if self.ticks == 5 and os.environ.get('PROBE_SELF_STOP'):
                 rclpy.shutdown(context=self.context)    # the context ends, no handler ran
 
@@ -136,7 +138,8 @@ def test_a_signal_while_exiting_after_the_context_ended_changes_nothing(probe, s
 def test_run_spins_and_stops_cleanly_on_signals(probe, executor, sig):
     proc = probe('-p', 'rate_hz:=50', executor=executor)
     line = proc.stdout.readline()
-    assert line.split() == ['ticking', '50.0'], proc.stderr.read()
+    assert line.split()[:3] == ['ticking', '50.0', 'frozen'], proc.stderr.read()
+    assert int(line.split()[3]) > 1000     # the start-up's objects left the collector's reach
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 0, err
