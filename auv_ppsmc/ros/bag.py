@@ -45,7 +45,9 @@ import yaml
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
+
+from auv_ppsmc.ros.mcap_writer import FastWriter
 
 __all__ = [
     'BagError',
@@ -454,8 +456,8 @@ class BagWriter:
         self._flush_period = float(flush_period)
         self._flush_period_ns = int(self._flush_period * 1e9)
         self._file = _CommitFile(self.path)
-        self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=CompressionType.ZSTD)
+        self._writer = FastWriter(self._file, chunk_size=chunk_size,
+                                  compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library=LIBRARY)
         self._metadata = _MetadataText([self.file_name])
         self._topics: Dict[str, _Topic] = {}
@@ -509,8 +511,9 @@ class BagWriter:
 
     def write(self, topic: str, cdr_bytes: bytes, log_time_ns: int,
               publish_time_ns: Optional[int] = None) -> None:
-        """Append one serialized message received at ``log_time_ns``."""
-        self._check_open()
+        """Append one serialized message received at ``log_time_ns``; flush if due."""
+        if self._closed or self._closing:
+            self._check_open()
         entry = self._topics.get(topic)
         if entry is None:
             raise BagError(f'{self.path}: topic {topic} was not added before writing')
@@ -518,18 +521,22 @@ class BagWriter:
         if log_time_ns < 0:
             raise BagError(f'{self.path}: negative log time {log_time_ns} on {topic}')
         publish = log_time_ns if publish_time_ns is None else int(publish_time_ns)
-        self._writer.add_message(channel_id=entry.channel_id, log_time=log_time_ns,
-                                 data=bytes(cdr_bytes), publish_time=publish,
-                                 sequence=entry.info.message_count)
-        entry.info.message_count += 1
+        info = entry.info
+        self._writer.add_message(entry.channel_id, log_time_ns,
+                                 cdr_bytes if type(cdr_bytes) is bytes else bytes(cdr_bytes),
+                                 publish, info.message_count)
+        info.message_count += 1
         self._pending += 1
         if self._start_ns is None or log_time_ns < self._start_ns:
             self._start_ns = log_time_ns
         if log_time_ns > self._end_ns:
             self._end_ns = log_time_ns
-        if self._last_flush_log is None:
-            self._last_flush_log = log_time_ns
-        self.flush_if_due(log_time_ns)
+        last_log = self._last_flush_log
+        if last_log is None:
+            self._last_flush_log = last_log = log_time_ns
+        if (log_time_ns - last_log >= self._flush_period_ns        # flush_if_due, inline
+                or time.monotonic() - self._last_flush_wall >= self._flush_period):
+            self.flush()
 
     # -- durability
 
@@ -903,7 +910,8 @@ def _rewrite(path: Path, records) -> Tuple[List[TopicInfo], int, int]:
     new_schema_ids: Dict[int, int] = {}
     start, end = None, 0
     with open(tmp, 'wb') as stream:
-        writer = Writer(stream, chunk_size=DEFAULT_CHUNK_SIZE, compression=CompressionType.ZSTD)
+        writer = FastWriter(stream, chunk_size=DEFAULT_CHUNK_SIZE,
+                            compression=CompressionType.ZSTD)
         writer.start(profile=PROFILE, library=LIBRARY)
         for record in records:
             if isinstance(record, Schema):

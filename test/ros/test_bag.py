@@ -1,17 +1,21 @@
 """BagWriter / BagReader / recover against rosbags, mcap_ros2 and rclpy (no ROS graph)."""
 
 import importlib
+import io
 import shutil
 from pathlib import Path
 
+from hypothesis import given, settings, strategies as st
 import pytest
 import yaml
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as RosbagsReader
 
+from auv_ppsmc.ros import mcap_writer
 from auv_ppsmc.ros.bag import (
     BagError, BagNeedsRecovery, BagReader, BagWriter, MessageDefinitionError,
     message_definition, recover, type_description_hash)
@@ -464,3 +468,40 @@ def test_writer_misuse(tmp_path):
     assert BagReader(bag_dir).message_count == 0
     assert isinstance(BagError('x'), ValueError)
     assert Path(bag_dir / 'metadata.yaml').exists()
+
+
+# --- the fast message path ------------------------------------------------------------------
+
+_LOG_TIMES = st.integers(0, 2**63 - 1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(messages=st.lists(st.tuples(st.integers(0, 2), _LOG_TIMES, st.binary(max_size=300),
+                                   st.integers(0, 2**32 - 1)), max_size=60),
+       chunk_size=st.sampled_from([64, 1000, 1 << 20]),
+       compression=st.sampled_from([CompressionType.NONE, CompressionType.ZSTD]),
+       flush_at=st.sets(st.integers(0, 59), max_size=4))
+def test_fast_writer_writes_the_library_writers_bytes(messages, chunk_size, compression,
+                                                      flush_at):
+    """FastWriter.add_message gives the file mcap's Writer gives: chunks rolled over at
+    chunk_size, log times in any order, flushes between messages, the summary at the end."""
+    assert mcap_writer.FAST                 # this version of mcap: the fast path is taken
+    files = []
+    for cls in (Writer, mcap_writer.FastWriter):
+        stream = io.BytesIO()
+        writer = cls(stream, chunk_size=chunk_size, compression=compression)
+        writer.start(profile='ros2', library='test')
+        assert getattr(writer, '_fast', cls is mcap_writer.FastWriter) is (
+            cls is mcap_writer.FastWriter)
+        schema = writer.register_schema(name='std_msgs/msg/String', encoding='ros2msg',
+                                        data=b'string data')
+        channels = [writer.register_channel(topic=f'/t{i}', message_encoding='cdr',
+                                            schema_id=schema) for i in range(3)]
+        for k, (channel, log_time, data, sequence) in enumerate(messages):
+            writer.add_message(channel_id=channels[channel], log_time=log_time, data=data,
+                               publish_time=log_time // 2, sequence=sequence)
+            if k in flush_at:
+                writer.flush()
+        writer.finish()
+        files.append(stream.getvalue())
+    assert files[0] == files[1]

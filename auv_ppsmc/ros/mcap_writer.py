@@ -1,0 +1,79 @@
+"""The ``mcap`` library's Writer with a message path of one ``struct.pack`` per message.
+
+In: what :meth:`mcap.writer.Writer.add_message` takes. Out: the same bytes in the same
+stream (the statistics, the chunk's time range, its message index and the chunk rolled over
+at ``chunk_size`` as the library keeps them). The library builds a ``Message`` dataclass and
+makes ten small writes per message (13-20 µs each, hot) and two per entry of the chunk's
+message index; :class:`FastWriter` makes one per message and per index. It
+reaches the library's private state (``Writer.__chunk_builder`` and ``__statistics``); where a
+version of the library does not have it, it uses the library's own ``add_message``
+(:data:`FAST`). ``test/ros/test_bag.py`` holds both equal byte for byte.
+"""
+
+import struct
+
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
+from mcap.writer import Writer
+
+#: Opcode, record length, channel id, sequence, log time, publish time (the MCAP spec's
+#: Message record, before its data).
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')
+_HEAD_FIELDS = _MESSAGE_HEAD.size - 9          # the record length counts what follows it
+#: Opcode, record length, channel id, length of the (log time, offset) entries in bytes.
+_INDEX_HEAD = struct.Struct('<BQHI')
+
+
+class _MessageIndex(MessageIndex):
+    """A chunk's index of one channel, written in one pack (the library's: two per entry)."""
+
+    def write(self, stream):
+        flat = [x for record in self.records for x in record]
+        stream.write(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 8 * len(flat), self.channel_id,
+                                      8 * len(flat)))
+        stream.write(struct.pack(f'<{len(flat)}Q', *flat))
+
+
+class FastWriter(Writer):
+    """:class:`mcap.writer.Writer`; :meth:`add_message` one pack and two writes (chunked)."""
+
+    def start(self, *args, **kwargs):
+        super().start(*args, **kwargs)
+        chunk = getattr(self, '_Writer__chunk_builder', None)
+        self._fast = (FAST and chunk is not None
+                      and all(hasattr(self, f'_Writer__{n}') for n in ('statistics', 'chunk_size'))
+                      and all(hasattr(chunk, n) for n in ('message_indices', 'num_messages'))
+                      and hasattr(getattr(chunk, 'record_writer', None), '_buffer'))
+
+    def add_message(self, channel_id, log_time, data, publish_time, sequence=0):
+        if not getattr(self, '_fast', False):
+            return super().add_message(channel_id=channel_id, log_time=log_time, data=data,
+                                       publish_time=publish_time, sequence=sequence)
+        stats = self._Writer__statistics                  # Writer.add_message's bookkeeping
+        if stats.message_count == 0 or log_time < stats.message_start_time:
+            stats.message_start_time = log_time
+        if log_time > stats.message_end_time:
+            stats.message_end_time = log_time
+        stats.channel_message_counts[channel_id] += 1
+        stats.message_count += 1
+        chunk = self._Writer__chunk_builder               # ChunkBuilder.add_message's
+        if chunk.num_messages == 0 or log_time < chunk.message_start_time:
+            chunk.message_start_time = log_time
+        if log_time > chunk.message_end_time:
+            chunk.message_end_time = log_time
+        index = chunk.message_indices.get(channel_id)
+        if index is None:
+            index = chunk.message_indices[channel_id] = _MessageIndex(channel_id, [])
+        buffer = chunk.record_writer._buffer
+        offset = buffer.tell()
+        index.records.append((log_time, offset))
+        chunk.num_messages += 1
+        buffer.write(_MESSAGE_HEAD.pack(Opcode.MESSAGE, _HEAD_FIELDS + len(data), channel_id,
+                                        sequence, log_time, publish_time))
+        buffer.write(data)
+        if buffer.tell() > self._Writer__chunk_size:     # Writer.__maybe_finalize_chunk
+            self._Writer__finalize_chunk()
+
+
+#: Whether this version of the library has the private state :class:`FastWriter` keeps.
+FAST = hasattr(Writer, '_Writer__finalize_chunk')
