@@ -427,9 +427,11 @@ class Diagnostics:
 class Watchdog:
     """Calls ``on_expire()`` when not fed for ``timeout`` s, then every ``period`` s until fed.
 
-    Feeding is one timer reset (a few µs, no wakeup): a node whose inputs arrive on time never
-    wakes for its watchdog, where a timer polling the inputs' age would wake every period. Runs
-    on the steady clock. Until the first :meth:`feed` it counts from its creation.
+    Feeding stores the time (no rcl call): the timer is armed for the deadline of the last
+    feed and, when it fires fed since, re-armed for the new deadline, so a node whose inputs
+    arrive on time wakes for its watchdog once per ``timeout`` (a timer reset per feed cost a
+    wake-up of the EventsExecutor's timer thread per tick). Runs on the steady clock. Until
+    the first :meth:`feed` it counts from its creation.
     """
 
     def __init__(self, node, timeout, period, on_expire):
@@ -437,21 +439,29 @@ class Watchdog:
         self._on_expire = on_expire
         self.expired = False
         self._node = node
+        self._fed_ns = time.monotonic_ns()
         self._timer = node.create_timer(timeout, self._fire,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def feed(self):
-        """The input arrived: restart the timeout."""
+        """The input arrived: the timeout counts from now."""
+        self._fed_ns = time.monotonic_ns()
         if self.expired:
             self.expired = False
-            self._timer.timer_period_ns = self._timeout_ns
+            self._arm(self._timeout_ns)
+
+    def _arm(self, period_ns):
+        self._timer.timer_period_ns = max(int(period_ns), 1)
         self._timer.reset()
 
     def _fire(self):
         if not self.expired:
+            left = self._timeout_ns - (time.monotonic_ns() - self._fed_ns)
+            if left > 0:                         # fed since it was armed: the new deadline
+                self._arm(left)
+                return
             self.expired = True
-            self._timer.timer_period_ns = self._period_ns
-            self._timer.reset()
+            self._arm(self._period_ns)
         self._on_expire()
 
     def destroy(self):

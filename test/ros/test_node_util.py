@@ -283,20 +283,39 @@ def test_diagnostics_refuses_a_bad_rate(context):
         node.destroy_node()
 
 
+class _CountingTimer:
+    """An rclpy Timer that counts its resets."""
+
+    def __init__(self, timer, resets):
+        self._timer, self._resets = timer, resets
+
+    def reset(self):
+        self._resets.append(time.monotonic())
+        self._timer.reset()
+
+    def __getattr__(self, name):
+        return getattr(self._timer, name)
+
+
 def test_watchdog_fires_only_unfed_then_every_period_until_fed(context):
-    """Fed, it never fires (a 2 s timeout against 10 ms feeds: no stall breaks that); unfed,
-    it fires once the timeout passed and then every period; fed again, it stops."""
+    """Fed, it never fires (a 2 s timeout against 10 ms feeds: no stall breaks that) and a
+    feed makes no timer reset; unfed, it fires once the timeout passed and then every period;
+    fed again, it stops."""
     node = Node('watchdog_test', context=context)
     executor = create_executor(context)
     executor.add_node(node)
     fired = []
     try:
         dog = Watchdog(node, 2.0, 0.01, lambda: fired.append(time.monotonic()))
+        timer, resets = dog._timer, []
+        dog._timer = _CountingTimer(timer, resets)
         end = time.monotonic() + 0.3
         while time.monotonic() < end:
             dog.feed()
             executor.spin_once(timeout_sec=0.01)
         assert fired == [] and not dog.expired
+        assert resets == []                      # a feed does not touch the timer
+        dog._timer = timer
         stopped = time.monotonic()
         guard = stopped + 30.0
         while len(fired) < 3 and time.monotonic() < guard:
