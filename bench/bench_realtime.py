@@ -20,6 +20,11 @@ Usage::
 
     python bench/bench_realtime.py [--config config/default.yaml] [--window 20] [--json f]
     python bench/bench_realtime.py --floor full-objects --floor lean-bytes --skip-product
+    python bench/bench_realtime.py --skip-floor --skip-product --beside-tree /tmp/wt_old \
+        --window 12 --windows 4          # A/B against another commit, in the same windows
+
+``--beside-tree DIR`` runs DIR's product (compile its kernels first: ``python -m
+auv_ppsmc.core.warm`` there) and this tree's at the same time on their own domains.
 """
 
 import argparse
@@ -253,6 +258,75 @@ def run_side_by_side(config, options, warmup, window, windows, work, domain, ove
     return product
 
 
+def descendants(pid):
+    """PIDs of every process below ``pid`` (Linux /proc)."""
+    children = {}
+    for entry in Path('/proc').iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / 'stat').read_text()
+            except OSError:
+                continue
+            ppid = int(stat.rsplit(')', 1)[1].split()[1])
+            children.setdefault(ppid, []).append(int(entry.name))
+    out, todo = [], [pid]
+    while todo:
+        kids = children.get(todo.pop(), [])
+        out += kids
+        todo += kids
+    return out
+
+
+def node_pids(launcher_pid):
+    """{node: pid} of the graph launched by ``launcher_pid``."""
+    pids = {}
+    for pid in descendants(launcher_pid):
+        try:
+            cmd = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+        except OSError:
+            continue
+        module = next((c.decode() for c in cmd if c.startswith(b'auv_ppsmc.nodes.')), '')
+        if module:
+            pids[module.rsplit('.', 1)[-1]] = pid
+    return pids
+
+
+def run_beside_tree(tree, config, warmup, window, windows, work, domain, overrides=()):
+    """The product of another source tree ``tree`` (a worktree of another commit) launched in
+    real time on its own domain, and this tree's product beside it, sampled in the same
+    windows: an A/B of two commits in the same machine state. Ratio: this tree / ``tree``."""
+    duration = 40.0 + warmup + windows * window
+    cmd = [sys.executable, '-m', 'auv_ppsmc.cli', 'launch', '--config', str(config),
+           '--real-time', '--duration', str(duration), '--bag', str(Path(work) / 'beside_bag'),
+           '--domain-id', str(domain), '--no-report']
+    for item in overrides:
+        cmd += ['--set', item]
+    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()))
+    Path(work).mkdir(parents=True, exist_ok=True)
+    log = open(Path(work) / 'beside.log', 'w')
+    launcher = subprocess.Popen(cmd, cwd=tree, env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 300
+        while (len(node_pids(launcher.pid)) < 6 or 'launch: running' not in
+               (Path(work) / 'beside.log').read_text()) and time.monotonic() < deadline:
+            time.sleep(0.2)                     # until its plant_sim ticks
+        time.sleep(2.0)
+        pids = node_pids(launcher.pid)
+        product = run_product(config, warmup, window, work, overrides, beside=pids,
+                              windows=windows)
+    finally:
+        launcher.send_signal(signal.SIGINT)
+        try:
+            launcher.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            launcher.kill()
+        log.close()
+    product['beside_tree'] = str(tree)
+    ratios = [w['ratio'] for w in product['windows'] if 'ratio' in w]
+    product['ratio_median'] = float(np.median(ratios)) if ratios else None
+    return product
+
+
 def table(results):
     rows = ['| run | CPU ms/tick (total) | per process | published / taken per tick '
             '| latency p50 / p99 ms | jitter p99 ms |', '|---|---:|---|---|---|---|']
@@ -296,7 +370,12 @@ def main(argv=None):
     parser.add_argument('--side-by-side', metavar='FLOOR', choices=sorted(FLOORS),
                         help='also run this floor and the product at the same time (their own '
                              'domains), sampled in the same windows: the CPU ratio per window')
-    parser.add_argument('--windows', type=int, default=3, help='windows of --side-by-side')
+    parser.add_argument('--windows', type=int, default=3,
+                        help='windows of --side-by-side and --beside-tree')
+    parser.add_argument('--beside-tree', metavar='DIR',
+                        help="A/B: also run the product of the source tree DIR (e.g. a git "
+                             "worktree of another commit) and this tree's at the same time, "
+                             'sampled in the same windows: the CPU ratio this / DIR per window')
     parser.add_argument('--floor-default-transport', action='store_true',
                         help="the floor on Fast DDS's default transports (shared memory), not "
                              "the product's real-time UDP")
@@ -325,6 +404,10 @@ def main(argv=None):
             args.config, FLOORS[args.side_by_side], args.warmup, args.window, args.windows,
             Path(work) / 'side', domain + 1 if domain + 1 <= hi else lo, args.set,
             transport=not args.floor_default_transport)
+    if args.beside_tree:
+        results['beside_tree'] = run_beside_tree(
+            args.beside_tree, args.config, args.warmup, args.window, args.windows,
+            Path(work) / 'ab', domain + 2 if domain + 2 <= hi else lo, args.set)
     results['machine']['load_avg_after'] = os.getloadavg()
     print(table(results))
     side = results.get('side_by_side')
@@ -333,6 +416,14 @@ def main(argv=None):
             print(f'side by side, window {i + 1}: product {w["cpu_ms_per_tick"]["total"]:.2f}, '
                   f'floor {w["beside_cpu_ms_per_tick"]["total"]:.2f} ms/tick: ratio '
                   f'{w["ratio"]:.2f}')
+    ab = results.get('beside_tree')
+    if ab:
+        for i, w in enumerate(ab['windows']):
+            per = ', '.join(f'{k} {v:.2f}/{w["beside_cpu_ms_per_tick"].get(k, 0):.2f}'
+                            for k, v in w['cpu_ms_per_tick'].items() if k != 'total')
+            print(f'A/B, window {i + 1}: this tree {w["cpu_ms_per_tick"]["total"]:.2f}, '
+                  f'{ab["beside_tree"]} {w["beside_cpu_ms_per_tick"]["total"]:.2f} ms/tick: '
+                  f'ratio {w["ratio"]:.3f} ({per})')
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2, default=str) + '\n')
     return 0
