@@ -56,7 +56,8 @@ FLOORS = {
     'full-objects-spin': ['--topics', 'full', '--io', 'objects', '--recorder', 'spin'],
     'full-bytes-events': ['--topics', 'full', '--io', 'bytes', '--recorder', 'events'],
     'lean-bytes-events': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'events'],
-    'lean-bytes-poll': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll'],
+    'lean-bytes-poll': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll',
+                        '--poll-inputs'],
     'lean-bytes-poll-work100': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll',
                                 '--work-us', '100'],
     'lean-bytes-poll-timer': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll',
@@ -64,7 +65,7 @@ FLOORS = {
     'lean-bytes-poll-reset': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll',
                               '--extra', 'reset'],
     'lean-bytes-poll-fifo': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll',
-                             '--priority', '50'],
+                             '--poll-inputs', '--priority', '50'],
 }
 
 

@@ -23,8 +23,10 @@ default); ``--io bytes`` publishes serialized bytes and takes raw bytes (the che
 offers). ``--executor events|single`` as ``auv_ppsmc.ros.node_util``; ``--recorder spin``
 uses ``rclpy.spin`` (a SingleThreadedExecutor) for the recorder, ``poll`` takes every
 subscription's messages every ``--poll-period`` s (default 0.1, the product recorder's
-``poll_period``) without waiting on them. ``--priority P``: SCHED_FIFO P for
-the control chain's roles, as the product's ``--real-time`` launch. On SIGINT each role prints
+``poll_period``) without waiting on them; ``--poll-inputs``: the controller takes the reference
+and the estimate when its trigger arrives, without waking for them (as the product's does).
+``--priority P``: SCHED_FIFO P for the control chain's roles, as the product's ``--real-time``
+launch. On SIGINT each role prints
 one JSON line of its counters and exits.
 """
 
@@ -38,9 +40,11 @@ import time
 import rclpy
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 from rclpy.clock import Clock, ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from rclpy.type_support import check_is_valid_msg_type
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -60,6 +64,10 @@ ANALYSIS = ('/auv/sim/true_disturbance', '/auv/observer/state', '/auv/controller
 ARRAY_SIZES = {'/auv/sim/state': 12, '/auv/observer/state': 48, '/auv/controller/sliding': 66,
                '/auv/thrusters/command': 8}
 
+#: --poll-inputs: the inputs a role takes on its trigger instead of on arrival (the product's
+#: controller in real time takes them when a state is complete).
+POLLED = {'controller': ('/auv/reference/pose', '/auv/reference/twist', '/auv/reference/accel',
+                         '/auv/disturbance_estimate')}
 #: The roles that get SCHED_FIFO with --priority (the product's control chain).
 CHAIN = ('plant_sim', 'observer', 'controller', 'allocator')
 #: role -> (inputs, trigger input, outputs); plant_sim's trigger is its timer.
@@ -113,8 +121,15 @@ class NoopNode(Node):
         self.latency_ns = []
         self.period_ns = []
         self.last_timer = None
+        polled = POLLED.get(role, ()) if args.poll_inputs else ()
         self.subs = [self.create_subscription(TYPES[t], t, self._callback(t), QOS, raw=raw)
-                     for t in inputs]
+                     for t in inputs if t not in polled]
+        self.polled = []                 # taken on the trigger, never waking the node
+        for t in polled:
+            check_is_valid_msg_type(TYPES[t])
+            with self.handle:
+                self.polled.append((_rclpy.Subscription(self.handle, TYPES[t], t,
+                                                        QOS.get_c_qos_profile()), TYPES[t]))
         self.stamp = None
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if role == 'plant_sim':
@@ -152,6 +167,9 @@ class NoopNode(Node):
     def answer(self):
         if self.watchdog is not None:
             self.watchdog.reset()
+        for subscription, msg_type in self.polled:
+            while subscription.take_message(msg_type, True):
+                self.taken += 1
         self.work()
         self.publish(time.time_ns())
 
@@ -188,6 +206,9 @@ def main(argv=None):
     parser.add_argument('--poll-period', type=float, default=0.1,
                         help='--recorder poll: seconds between takes (the recorder node\'s '
                              'poll_period default)')
+    parser.add_argument('--poll-inputs', action='store_true',
+                        help='the controller takes the reference and the estimate when its '
+                             'trigger arrives, without waking for them (as the product)')
     parser.add_argument('--work-us', type=float, default=0.0,
                         help='busy Python work per trigger in every role (calibration)')
     parser.add_argument('--extra', choices=('none', 'timer', 'reset'), default='none',

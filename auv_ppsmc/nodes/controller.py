@@ -10,8 +10,9 @@ GraphNode ones; a live change keeps the PP-SMC's time origins.
 Diagnostics: ``ticks``, ``resets`` (transient restarts), ``stale_events``, ``stop_commands``,
 ``late_states``, ``funnel_violations``, ``restarts``, ``latency_ms_*``.
 Modes: lock-step: every input of tick k joined by stamp; real time: each state with the newest
-reference (carried to its stamp) and estimate within the grace time; past it one zero stop
-command, ERROR, and a transient restart when data returns. Details: docs/node_graph.md.
+reference (carried to its stamp) and estimate within the grace time (both taken when the state
+is complete: only states wake the node); past it one zero stop command, ERROR, and a
+transient restart when data returns. Details: docs/node_graph.md.
 """
 
 from functools import partial
@@ -44,6 +45,9 @@ SLIDING_KEYS = ('s1', 'lam', 'zeta', 'zeta_dot', 'l_a', 'l_b', 'h_a', 'h_b', 's'
 STATE = ('pose', 'twist')
 ESTIMATED_STATE = ('state_pose', 'state_twist')
 REFERENCE = ('reference_pose', 'reference_twist', 'reference_accel')
+#: Inputs taken when a state is complete rather than on arrival, in real time (the newest is
+#: used): their messages do not wake the controller.
+POLLED = REFERENCE + ('estimate',)
 MSG_TYPES = {'pose': PoseStamped, 'twist': TwistStamped, 'state_pose': PoseStamped,
              'state_twist': TwistStamped, 'reference_pose': PoseStamped,
              'reference_twist': TwistStamped, 'reference_accel': AccelStamped,
@@ -122,8 +126,9 @@ class ControllerNode(GraphNode):
         self._make_join()
         self.pub_sliding = self.publisher('sliding', Float64MultiArray)
         self.pub_command = self.publisher('wrench_command', WrenchStamped)
-        for key, msg_type in MSG_TYPES.items():
-            self.subscribe(key, msg_type, partial(self.on_input, key))
+        for key, msg_type in MSG_TYPES.items():          # real time: only states wake it
+            self.subscribe(key, msg_type, partial(self.on_input, key),
+                           poll=not self.lockstep and key in POLLED)
         self._check_stability(self.settings)
         self.watchdog = None
         self.diag.set_value('resets', 0)
@@ -214,6 +219,7 @@ class ControllerNode(GraphNode):
 
     def _fresh_inputs(self, stamp, parts):
         """Real time: the state plus the newest other inputs if fresh, else None (stale)."""
+        self.poll_inputs()                   # the reference and estimate that came meanwhile
         latest, oldest = self.latest, stamp - self.stale_ns
         fresh = dict(parts)
         for k in self._needed:

@@ -22,17 +22,15 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
     qos_profile_parameter_events)
-from rclpy.type_support import check_is_valid_msg_type
 
 from auv_ppsmc.ros.bag import (
     DEFAULT_FLUSH_PERIOD, BagError, BagReader, BagWriter, MessageDefinitionError,
     qos_profile_to_dict)
 from auv_ppsmc.ros import wire
-from auv_ppsmc.ros.node_util import run
+from auv_ppsmc.ros.node_util import PolledSubscription, run
 
 WELL_KNOWN_TYPES = {
     '/clock': 'rosgraph_msgs/msg/Clock',
@@ -69,27 +67,6 @@ def data_qos(offered: Iterable[QoSProfile] = ()) -> QoSProfile:
     if offered and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered):
         qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
     return qos
-
-
-class _Polled:
-    """A subscription the executor never sees: the recorder takes its messages itself."""
-
-    def __init__(self, node, msg_class, topic, qos):
-        check_is_valid_msg_type(msg_class)          # imports the type support
-        with node.handle:
-            self.handle = _rclpy.Subscription(node.handle, msg_class, topic,
-                                              qos.get_c_qos_profile())
-        self.msg_class, self.qos_profile = msg_class, qos
-
-    def take(self):
-        """(CDR bytes, message info) of the next waiting message, or None."""
-        return self.handle.take_message(self.msg_class, True)
-
-    def get_publisher_count(self):
-        return self.handle.get_publisher_count()
-
-    def destroy(self):
-        self.handle.destroy_when_not_in_use()
 
 
 class Recorder(Node):
@@ -174,7 +151,7 @@ class Recorder(Node):
         qos = self._requested_qos(topic, self._offered(topic))
         self._types[topic] = type_name
         if self._poll_period > 0:
-            self._subscriptions_by_topic[topic] = _Polled(self, msg_class, topic, qos)
+            self._subscriptions_by_topic[topic] = PolledSubscription(self, msg_class, topic, qos)
             return
         if self._message_info:
             def callback(data, info):
@@ -197,7 +174,7 @@ class Recorder(Node):
             self._subscribe(topic, self._types[topic])
 
     def _unsubscribe(self, subscription) -> None:
-        if isinstance(subscription, _Polled):
+        if isinstance(subscription, PolledSubscription):
             self.poll()                              # what it holds is recorded first
             subscription.destroy()
         else:
@@ -241,10 +218,10 @@ class Recorder(Node):
         if self._closed:
             return
         clock = self._subscriptions_by_topic.get('/clock')
-        if isinstance(clock, _Polled):
+        if isinstance(clock, PolledSubscription):
             self._take_all('/clock', clock)
         for topic, subscription in self._subscriptions_by_topic.items():
-            if topic != '/clock' and isinstance(subscription, _Polled):
+            if topic != '/clock' and isinstance(subscription, PolledSubscription):
                 self._take_all(topic, subscription)
 
     def _take_all(self, topic, subscription) -> None:
@@ -349,7 +326,7 @@ class Recorder(Node):
             pass
         self._closed = True
         for subscription in self._subscriptions_by_topic.values():
-            if isinstance(subscription, _Polled):
+            if isinstance(subscription, PolledSubscription):
                 subscription.destroy()
         self._bag.close()
         counts = self.message_counts()

@@ -19,7 +19,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from auv_ppsmc.ros import wire
 from auv_ppsmc.ros.durations import DurationHistogram
-from auv_ppsmc.ros.node_util import apply_realtime, Diagnostics, publish_unless_shut_down
+from auv_ppsmc.ros.node_util import (apply_realtime, Diagnostics, PolledSubscription,
+                                     publish_unless_shut_down)
 from auv_ppsmc.ros.params import ParameterBinding, SafeParameterService
 from auv_ppsmc.ros.topics import (ANALYSIS, DATA_DEPTH, data_qos, expected_subscribers,
                                   LOCKSTEP_WRITER_DEPTH, name, TOPICS)
@@ -128,6 +129,7 @@ class GraphNode(Node):
         self._faults = {}
         self._warn_until = 0.0
         self._recent_drops = {}
+        self._polled = []                # (PolledSubscription, its take, its checked callback)
         groups = list(groups) + ([INPUT_GROUP] if INPUT_GROUP not in groups else [])
         self.binding = ParameterBinding(self, groups, on_change=self._settings_changed,
                                         extra_check=self._check_candidate)
@@ -303,11 +305,12 @@ class GraphNode(Node):
             self.diag.set_value('latency_ms_max', f'{latency.max_ms:.4f}')
             self.diag.set_value('latency_samples', len(latency))
 
-    def subscribe(self, key, msg_type, callback, qos=None):
+    def subscribe(self, key, msg_type, callback, qos=None, poll=False):
         """Raw subscription to topic ``key``: each message is decoded (:mod:`auv_ppsmc.ros.wire`)
         and checked (:attr:`validator`), a bad one dropped and counted; ``callback`` gets the
         good ones: a :class:`~auv_ppsmc.ros.wire.Sample` of a stamped type, ``(label, values)``
-        of a Float64MultiArray, the float of a Float64."""
+        of a Float64MultiArray, the float of a Float64. ``poll``: its messages wake nobody;
+        they are handled, in order, when the node calls :meth:`poll_inputs`."""
         received = f'received.{key}'
         count = wire.STAMPED_VALUES.get(msg_type)
         pose = msg_type is PoseStamped
@@ -337,8 +340,28 @@ class GraphNode(Node):
                 drop(key, why)
                 return
             callback(sample)
+        if poll:
+            subscription = PolledSubscription(self, msg_type, name(key), qos or data_qos())
+            self._polled.append((subscription, subscription.take, checked))
+            return self.readiness.watch_reader(key, subscription)
         return self.readiness.watch_reader(key, self.create_subscription(
             msg_type, name(key), checked, qos or data_qos(), raw=True))
+
+    def poll_inputs(self):
+        """Handle every message waiting in the ``poll`` subscriptions, as their callbacks
+        would have on arrival (decoded, checked, counted)."""
+        for _, take, checked in self._polled:
+            while True:
+                taken = take()
+                if taken is None:
+                    break
+                checked(taken[0])
+
+    def destroy_node(self):
+        polled, self._polled = self._polled, []
+        for subscription, _, _ in polled:
+            subscription.destroy()
+        super().destroy_node()
 
     def drop(self, key, why):
         """Count a dropped input message; WARN for ``WARN_HOLD_S``, the message naming each

@@ -29,6 +29,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.type_support import check_is_valid_msg_type
 
 #: Environment variable choosing the executor of :func:`run`: 'events' (default) or 'single'.
 EXECUTOR_ENV = 'AUV_PPSMC_EXECUTOR'
@@ -422,6 +423,32 @@ class Diagnostics:
             self._node.destroy_timer(self._timer)
             self._timer = None
         self._node.destroy_publisher(self._publisher)
+
+
+class PolledSubscription:
+    """A raw subscription the executor never sees: its owner takes the waiting messages when
+    it wants them (:meth:`take`), so a message's arrival wakes nobody.
+
+    ``node``: the rclpy Node; ``msg_class``, ``topic``, ``qos``: as ``create_subscription``.
+    Destroy it (:meth:`destroy`) before the node.
+    """
+
+    def __init__(self, node, msg_class, topic, qos):
+        check_is_valid_msg_type(msg_class)          # imports the type support
+        with node.handle:
+            self.handle = _rclpy.Subscription(node.handle, msg_class, topic,
+                                              qos.get_c_qos_profile())
+        self.msg_class, self.qos_profile, self.topic_name = msg_class, qos, topic
+
+    def take(self):
+        """(CDR bytes, message info) of the next waiting message, or None."""
+        return self.handle.take_message(self.msg_class, True)
+
+    def get_publisher_count(self):
+        return self.handle.get_publisher_count()
+
+    def destroy(self):
+        self.handle.destroy_when_not_in_use()
 
 
 class Watchdog:

@@ -189,7 +189,9 @@ def test_controller_skips_a_late_state(ros_context):
 
         now = node.get_clock().now().nanoseconds
         send(now, ('reference_pose', 'reference_twist', 'reference_accel', 'estimate'))
-        assert p.spin_until(lambda: len(node.latest) == 4)
+        p.spin_until(lambda: False, timeout=0.2)
+        assert node.latest == {}     # real time: they wake nobody, a complete state takes them
+        assert p.spin_until(lambda: node.poll_inputs() or len(node.latest) == 4)
         send(now - 300_000_000, ('pose', 'twist'))
         assert p.spin_until(lambda: node.diag.value('late_states') == 2)
         p.spin_until(lambda: p.messages('wrench_command'), timeout=0.2)

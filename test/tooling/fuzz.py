@@ -270,8 +270,11 @@ class NodeFuzzer:
         self.last_stamp = 0
 
     def spin_once(self, timeout=0.002):
+        """Spin, then let the node take what waits in its polled subscriptions (the controller's
+        reference and estimate in real time, which it takes when a state completes)."""
         try:
             self.executor.spin_once(timeout_sec=timeout)
+            self.node.poll_inputs()
         except Exception:  # noqa: BLE001 - any exception out of a node callback is a crash
             self.result.crashes += 1
             if len(self.result.errors) < 5:
