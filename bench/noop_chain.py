@@ -24,7 +24,8 @@ offers). ``--executor events|single`` as ``auv_ppsmc.ros.node_util``; ``--record
 uses ``rclpy.spin`` (a SingleThreadedExecutor) for the recorder, ``poll`` takes every
 subscription's messages every ``--poll-period`` s (default 0.1, the product recorder's
 ``poll_period``) without waiting on them; ``--poll-inputs``: the controller takes the reference
-and the estimate when its trigger arrives, without waking for them (as the product's does).
+and the estimate when its trigger arrives, plant_sim the thrust and the achieved wrench at its
+tick, without waking for them (as the product's do).
 ``--priority P``: SCHED_FIFO P for the control chain's roles, as the product's ``--real-time``
 launch. On SIGINT each role prints
 one JSON line of its counters and exits.
@@ -64,10 +65,11 @@ ANALYSIS = ('/auv/sim/true_disturbance', '/auv/observer/state', '/auv/controller
 ARRAY_SIZES = {'/auv/sim/state': 12, '/auv/observer/state': 48, '/auv/controller/sliding': 66,
                '/auv/thrusters/command': 8}
 
-#: --poll-inputs: the inputs a role takes on its trigger instead of on arrival (the product's
-#: controller in real time takes them when a state is complete).
+#: --poll-inputs: the inputs a role takes on its trigger instead of on arrival (in real time
+#: the product's controller takes them when a state is complete, plant_sim at its tick).
 POLLED = {'controller': ('/auv/reference/pose', '/auv/reference/twist', '/auv/reference/accel',
-                         '/auv/disturbance_estimate')}
+                         '/auv/disturbance_estimate'),
+          'plant_sim': ('/auv/thrusters/command', '/auv/wrench_achieved')}
 #: The roles that get SCHED_FIFO with --priority (the product's control chain).
 CHAIN = ('plant_sim', 'observer', 'controller', 'allocator')
 #: role -> (inputs, trigger input, outputs); plant_sim's trigger is its timer.
@@ -125,6 +127,7 @@ class NoopNode(Node):
         self.subs = [self.create_subscription(TYPES[t], t, self._callback(t), QOS, raw=raw)
                      for t in inputs if t not in polled]
         self.polled = []                 # taken on the trigger, never waking the node
+        self.polled_topics = polled
         for t in polled:
             check_is_valid_msg_type(TYPES[t])
             with self.handle:
@@ -167,11 +170,22 @@ class NoopNode(Node):
     def answer(self):
         if self.watchdog is not None:
             self.watchdog.reset()
-        for subscription, msg_type in self.polled:
-            while subscription.take_message(msg_type, True):
-                self.taken += 1
+        self.take_polled()
         self.work()
         self.publish(time.time_ns())
+
+    def take_polled(self):
+        """--poll-inputs: take what waits in the polled subscriptions (plant_sim: the latency
+        to the achieved wrench's reception, as the product's)."""
+        for (subscription, msg_type), topic in zip(self.polled, self.polled_topics):
+            while True:
+                taken = subscription.take_message(msg_type, True)
+                if taken is None:
+                    break
+                self.taken += 1
+                if topic == '/auv/wrench_achieved' and self.stamp is not None:
+                    received = taken[1].get('received_timestamp') or time.time_ns()
+                    self.latency_ns.append(received - self.stamp)
 
     def work(self):
         if self.args.work_us > 0:
@@ -184,6 +198,7 @@ class NoopNode(Node):
         if self.last_timer is not None:
             self.period_ns.append(now - self.last_timer)
         self.last_timer = now
+        self.take_polled()
         self.stamp = time.time_ns()
         self.work()
         self.publish(self.stamp)
@@ -208,7 +223,8 @@ def main(argv=None):
                              'poll_period default)')
     parser.add_argument('--poll-inputs', action='store_true',
                         help='the controller takes the reference and the estimate when its '
-                             'trigger arrives, without waking for them (as the product)')
+                             'trigger arrives, plant_sim its inputs at its tick, without '
+                             'waking for them (as the product)')
     parser.add_argument('--work-us', type=float, default=0.0,
                         help='busy Python work per trigger in every role (calibration)')
     parser.add_argument('--extra', choices=('none', 'timer', 'reset'), default='none',

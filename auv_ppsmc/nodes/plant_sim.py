@@ -9,10 +9,12 @@ Parameters: ``rate_hz duration_s plant. vehicle. uncertainty. initial. disturban
 sensors. thrusters. faults.``, ``sim_time_origin`` (1.0 s), ``tick_timeout_s`` (10 s), and
 the :class:`~auv_ppsmc.ros.graph_node.GraphNode` ones.
 Diagnostics: ``ticks``, ``run_wall_s``, ``missed_periods``, ``latency_ms_p50/p99/max``
-(state to achieved wrench), ``period_ms_*``, ``jitter_ms_p99/max``, ``fault_active``.
+(the state's stamp to the achieved wrench's reception), ``period_ms_*``,
+``jitter_ms_p99/max``, ``fault_active``.
 Modes: lock-step: tick k+1 starts when the answer to tick k is in (``simulate`` step for step);
 real time: a steady timer publishes the state, the plant integrates exactly the wall time
-that passed with each thrust applied from its arrival. Details: docs/node_graph.md.
+that passed with each thrust applied from its arrival (its inputs taken at each tick, with the
+middleware's reception times: only the timer wakes the node). Details: docs/node_graph.md.
 """
 
 from collections import deque
@@ -90,8 +92,9 @@ class PlantSimNode(GraphNode):
         self.pub_twist = self.publisher('twist', TwistStamped)
         self.pub_theta = self.publisher('true_disturbance', WrenchStamped)
         self.pub_done = self.publisher('done', UInt64, latched_qos())
-        self.subscribe('thrust', Float64MultiArray, self.on_thrust)
-        self.subscribe('wrench_achieved', WrenchStamped, self.on_achieved)
+        poll = not self.lockstep          # real time: taken at each tick, waking nobody
+        self.subscribe('thrust', Float64MultiArray, self.on_thrust, poll=poll)
+        self.subscribe('wrench_achieved', WrenchStamped, self.on_achieved, poll=poll)
         self.diag_sub = self.create_subscription(DiagnosticArray, '/diagnostics',
                                                  self.on_diagnostics, 50)
         self.create_timer(0.5, self.housekeeping, clock=self.steady)
@@ -308,6 +311,7 @@ class PlantSimNode(GraphNode):
         else:
             self.first_timer_ns = self.x_ns = now
         self.last_timer_ns = now
+        self.poll_inputs()             # the thrusts that came, each from its arrival on
         self.integrate_to(now)
         x = self.x.tolist()
         if not math.isfinite(sum(x)):                    # every element (no numpy operation)
@@ -388,6 +392,8 @@ class PlantSimNode(GraphNode):
             self.try_advance()
         else:
             now = time.monotonic_ns()
+            if self.received_ns is not None:     # polled: its arrival, on the steady clock
+                now = min(now, self.received_ns - (time.time_ns() - now))
             if self.running and self.x_ns is not None:
                 self.integrate_to(now)           # the previous thrust up to its arrival
             self.held = (u, now)

@@ -130,6 +130,7 @@ class GraphNode(Node):
         self._warn_until = 0.0
         self._recent_drops = {}
         self._polled = []                # (PolledSubscription, its take, its checked callback)
+        self.received_ns = None          # poll_inputs: the reception time of the message
         groups = list(groups) + ([INPUT_GROUP] if INPUT_GROUP not in groups else [])
         self.binding = ParameterBinding(self, groups, on_change=self._settings_changed,
                                         extra_check=self._check_candidate)
@@ -293,9 +294,10 @@ class GraphNode(Node):
 
     def note_latency(self, stamp_ns):
         """Real time: record the age of the state stamped ``stamp_ns`` as this node answers it
-        (the latency from the state to this node's output)."""
+        (the latency from the state to this node's output; for a polled input, to the time the
+        middleware received it: :attr:`received_ns`)."""
         if not self.sim_time:
-            self.latency.add(time.time_ns() - stamp_ns)
+            self.latency.add((self.received_ns or time.time_ns()) - stamp_ns)
 
     def _latency_values(self):
         latency = self.latency
@@ -349,13 +351,17 @@ class GraphNode(Node):
 
     def poll_inputs(self):
         """Handle every message waiting in the ``poll`` subscriptions, as their callbacks
-        would have on arrival (decoded, checked, counted)."""
+        would have on arrival (decoded, checked, counted); while a callback runs,
+        :attr:`received_ns` is the time (system clock, ns) the middleware received its
+        message (None outside them, or where the middleware gives none)."""
         for _, take, checked in self._polled:
             while True:
                 taken = take()
                 if taken is None:
                     break
+                self.received_ns = taken[1].get('received_timestamp') or None
                 checked(taken[0])
+        self.received_ns = None
 
     def destroy_node(self):
         polled, self._polled = self._polled, []
