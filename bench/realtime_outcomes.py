@@ -6,7 +6,7 @@ config/vehicle.yaml + config/sensors_typical.yaml; ``bluerov2``: config/bluerov2
 ``busy``: one competing busy-loop process at normal priority for the whole run), ``--runs``
 real-time launches of ``--duration`` s with the recorder on
 (``auv_ppsmc.ros.graph.launch(real_time=True)``, the launcher's defaults: SCHED_FIFO for the
-control chain, UDP transports), each reported from its bag (``auv_ppsmc.analysis.bag_run``)
+control chain, its transport settings), each reported from its bag (``auv_ppsmc.analysis.bag_run``)
 and its nodes' final ``/diagnostics``:
 
 * funnels held on the true state, max |e| after T_a (per axis), energy, thrust variation;

@@ -129,7 +129,9 @@ def write_graph_yaml(path, sections):
 #: Real time: Fast DDS's transports for the graph (unless ``FASTDDS_BUILTIN_TRANSPORTS`` or a
 #: profiles file is set). UDP on loopback, not shared memory: a shared-memory port is a lock
 #: shared with the reader's process, so a reader the scheduler holds back (the recorder and the
-#: reference run at normal priority) or kills can hold up a SCHED_FIFO writer (docs/realtime.md).
+#: reference run at normal priority) or kills can hold up a SCHED_FIFO writer. Measured: with
+#: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (set below) rmw_fastrtps sets the transports itself
+#: and this has no effect: shared memory is used (docs/realtime.md, the transport row).
 REALTIME_TRANSPORTS = 'UDPv4'
 
 
