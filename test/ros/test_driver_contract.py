@@ -11,7 +11,6 @@ so the controller's model matches the driver's.
 """
 
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import time
@@ -26,6 +25,7 @@ from auv_ppsmc.config import load_settings
 from auv_ppsmc.core.allocation import allocation_matrix
 from auv_ppsmc.ros.convert import array_from_msg, eta_to_pose, vec6_to_twist
 from auv_ppsmc.ros.node_util import create_executor
+from tooling.procs import interrupt
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -85,17 +85,6 @@ class Driver:
         self.errors.append(np.linalg.norm(self.eta[:3]))
 
 
-def stop(proc):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    return proc.returncode
-
-
 @pytest.fixture
 def nodes(ros_env, tmp_path):
     override = tmp_path / 'hold.yaml'
@@ -109,7 +98,7 @@ def nodes(ros_env, tmp_path):
         procs[name] = (subprocess.Popen(cmd, env=ros_env, stdout=log, stderr=subprocess.STDOUT),
                        log)
     yield procs, load_settings([str(DEFAULT), str(override)]), tmp_path
-    codes = {name: stop(p) for name, (p, _) in procs.items()}
+    codes = {name: interrupt(p) for name, (p, _) in procs.items()}
     for _, log in procs.values():
         log.close()
     assert all(c == 0 for c in codes.values()), codes
