@@ -47,7 +47,7 @@ sys.path.insert(0, str(REPO / 'test'))            # the test tooling
 
 from auv_ppsmc.nodes.recorder import DEFAULT_POLL_PERIOD  # noqa: E402
 from auv_ppsmc.ros import graph  # noqa: E402
-from tooling.procs import interrupt, pids_with, plant_started  # noqa: E402
+from tooling.procs import pids_with, plant_started  # noqa: E402
 from bench_graph import sleep_loop_jitter  # noqa: E402 (bench/ is the script's folder)
 
 NOOP = str(REPO / 'bench' / 'noop_chain.py')
@@ -317,7 +317,7 @@ def run_beside_tree(tree, config, warmup, window, windows, work, domain, overrid
         product = run_product(config, warmup, window, work, overrides, beside=pids,
                               windows=windows)
     finally:
-        interrupt(launcher, timeout=30)
+        graph.interrupt(launcher, timeout=30)
         log.close()
     product['beside_tree'] = str(tree)
     ratios = [w['ratio'] for w in product['windows'] if 'ratio' in w]

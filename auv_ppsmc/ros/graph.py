@@ -621,16 +621,24 @@ def _stop_all(children, timeout, result):
         n for n in children if n not in START_ORDER]                   # the container
     for name in order:
         proc = children[name]
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        if interrupt(proc, timeout):
             result.killed.append(name)
         result.return_codes[name] = proc.returncode
         proc.log_file.close()
+
+
+def interrupt(proc, timeout):
+    """SIGINT the process ``proc`` (a ``subprocess.Popen``) if it runs and wait up to
+    ``timeout`` s for its exit, else SIGKILL it; True if it had to be killed."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=timeout)
+        return False
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return True
 
 
 def _clean_shared_memory():

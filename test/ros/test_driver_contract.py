@@ -24,8 +24,8 @@ from std_msgs.msg import Float64MultiArray
 from auv_ppsmc.config import load_settings
 from auv_ppsmc.core.allocation import allocation_matrix
 from auv_ppsmc.ros.convert import array_from_msg, eta_to_pose, vec6_to_twist
+from auv_ppsmc.ros.graph import interrupt
 from auv_ppsmc.ros.node_util import create_executor
-from tooling.procs import interrupt
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -98,7 +98,9 @@ def nodes(ros_env, tmp_path):
         procs[name] = (subprocess.Popen(cmd, env=ros_env, stdout=log, stderr=subprocess.STDOUT),
                        log)
     yield procs, load_settings([str(DEFAULT), str(override)]), tmp_path
-    codes = {name: interrupt(p) for name, (p, _) in procs.items()}
+    for proc, _ in procs.values():
+        interrupt(proc, 15.0)
+    codes = {name: proc.returncode for name, (proc, _) in procs.items()}
     for _, log in procs.values():
         log.close()
     assert all(c == 0 for c in codes.values()), codes

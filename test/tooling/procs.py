@@ -1,9 +1,6 @@
-"""The processes of a launch, seen from outside: which are running, whether it started, and
-stopping one."""
+"""The processes of a launch, seen from outside: which are running, and whether it started."""
 
 from pathlib import Path
-import signal
-import subprocess
 
 
 def plant_started(run_dir):
@@ -28,16 +25,3 @@ def pids_with(*texts):
             if all(text in cmdline for text in texts):
                 pids.append(int(entry.name))
     return pids
-
-
-def interrupt(proc, timeout=15.0):
-    """SIGINT ``proc`` (a ``subprocess.Popen``) if it runs, wait up to ``timeout`` s, else kill
-    it; its return code."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    return proc.returncode
