@@ -94,10 +94,13 @@ have_src=$(cat "$SRC_STAMP" 2>/dev/null || true)
 
 # numba's kernels: compiled once here, for the installed copy (the console scripts and the
 # launcher's nodes) and for the source tree (the tests), instead of in every node at its start.
+# The two compile at the same time (one process each: a compile uses one core).
 warm_kernels() {
-    say "compiling the numba kernels (installed copy and source tree)"
-    (cd "${TMPDIR:-/tmp}" && "$OLDPWD/$VENV/bin/python" -m auv_ppsmc.core.warm)
+    say "compiling the numba kernels (installed copy and source tree, in parallel)"
+    (cd "${TMPDIR:-/tmp}" && "$OLDPWD/$VENV/bin/python" -m auv_ppsmc.core.warm) &
+    local installed=$!
     "$VENV/bin/python" -m auv_ppsmc.core.warm
+    wait "$installed"
 }
 
 if [ "$want_deps" != "$have_deps" ]; then
