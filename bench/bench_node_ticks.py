@@ -69,7 +69,7 @@ def make(node_name, context):
     overrides = [Parameter('use_sim_time', value=False)]
     node = cls(context=context, parameter_overrides=overrides)
     callbacks = {s.topic_name: s.callback for s in node.subscriptions}
-    callbacks.update({s.topic_name: checked for s, _, checked in node._polled})  # as polled
+    callbacks.update({s.topic_name: checked for s, checked in node._polled})  # as polled
     return node, callbacks
 
 

@@ -225,11 +225,7 @@ class Recorder(Node):
                 self._take_all(topic, subscription)
 
     def _take_all(self, topic, subscription) -> None:
-        while True:
-            taken = subscription.take()
-            if taken is None:
-                return
-            data, info = taken
+        for data, info in subscription.waiting():
             received = info.get('received_timestamp') or time.time_ns()
             if topic == '/clock':
                 self._note_clock(data, received)

@@ -129,7 +129,7 @@ class GraphNode(Node):
         self._faults = {}
         self._warn_until = 0.0
         self._recent_drops = {}
-        self._polled = []                # (PolledSubscription, its take, its checked callback)
+        self._polled = []                # (PolledSubscription, its checked callback)
         self.received_ns = None          # poll_inputs: the reception time of the message
         groups = list(groups) + ([INPUT_GROUP] if INPUT_GROUP not in groups else [])
         self.binding = ParameterBinding(self, groups, on_change=self._settings_changed,
@@ -344,7 +344,7 @@ class GraphNode(Node):
             callback(sample)
         if poll:
             subscription = PolledSubscription(self, msg_type, name(key), qos or data_qos())
-            self._polled.append((subscription, subscription.take, checked))
+            self._polled.append((subscription, checked))
             return self.readiness.watch_reader(key, subscription)
         return self.readiness.watch_reader(key, self.create_subscription(
             msg_type, name(key), checked, qos or data_qos(), raw=True))
@@ -354,18 +354,15 @@ class GraphNode(Node):
         would have on arrival (decoded, checked, counted); while a callback runs,
         :attr:`received_ns` is the time (system clock, ns) the middleware received its
         message (None outside them, or where the middleware gives none)."""
-        for _, take, checked in self._polled:
-            while True:
-                taken = take()
-                if taken is None:
-                    break
-                self.received_ns = taken[1].get('received_timestamp') or None
-                checked(taken[0])
+        for subscription, checked in self._polled:
+            for data, info in subscription.waiting():
+                self.received_ns = info.get('received_timestamp') or None
+                checked(data)
         self.received_ns = None
 
     def destroy_node(self):
         polled, self._polled = self._polled, []
-        for subscription, _, _ in polled:
+        for subscription, _ in polled:
             subscription.destroy()
         super().destroy_node()
 
