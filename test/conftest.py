@@ -18,6 +18,12 @@ removed at the end, not to ``.hypothesis/`` in the tree. ``HYPOTHESIS_PROFILE=ex
 fresh random cases, ten times as many, to hunt for bugs.
 
 Under pytest-xdist every worker loads this file, so each gets its own log folder.
+
+Order: the files in :data:`LONGEST_FIRST` (the longest, measured with ``--junitxml``) are
+collected first, in that order, the rest after them as found; pytest.ini's
+``--no-loadscope-reorder`` makes pytest-xdist hand the files out in this order, so that the two
+workers finish at about the same time (its default order, most tests first, left the single
+long drills for the end, one worker idle).
 """
 
 import os
@@ -63,6 +69,22 @@ def _worker_domain_range():
 _RANGE = _worker_domain_range()
 if _RANGE:
     os.environ['AUV_PPSMC_DOMAIN_RANGE'] = _RANGE
+
+
+#: Test files, longest first (seconds of one worker, 2026-12-22: 71, 58, 50, 45, 42, 41, 35,
+#: 34, 28, 23, 20, 19). Only the order of the run depends on it.
+LONGEST_FIRST = ('ros/test_launch_report.py', 'ros/test_graph.py', 'ros/test_restart.py',
+                 'core/test_analysis.py', 'ros/test_fuzz_nodes.py', 'test_packaging.py',
+                 'ros/test_param_fuzz.py', 'ros/test_recorder.py', 'core/test_cluster.py',
+                 'ros/test_node_util.py', 'core/test_cli.py', 'ros/test_stop.py')
+_TEST_ROOT = os.path.dirname(os.path.abspath(__file__))
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Collect the files of :data:`LONGEST_FIRST` first (a stable sort: same order within)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(
+        os.path.relpath(str(item.path), _TEST_ROOT).replace(os.sep, '/'), len(rank)))
 
 
 def pytest_unconfigure(config):
