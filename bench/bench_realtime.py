@@ -47,6 +47,7 @@ sys.path.insert(0, str(REPO / 'test'))            # the test tooling
 
 from auv_ppsmc.nodes.recorder import DEFAULT_POLL_PERIOD  # noqa: E402
 from auv_ppsmc.ros import graph  # noqa: E402
+from auv_ppsmc.ros.transport import realtime_environment  # noqa: E402
 from tooling.procs import pids_with, plant_started  # noqa: E402
 from bench_graph import sleep_loop_jitter  # noqa: E402 (bench/ is the script's folder)
 
@@ -96,12 +97,12 @@ def cpu_per_tick(before, after, ticks):
 
 def environment(domain, transport=True):
     """The floor's environment: domain ``domain``; with ``transport`` the product's real-time
-    Fast DDS transport (``graph.REALTIME_TRANSPORTS``, UDP) unless one is set, else Fast DDS's
-    default (shared memory and UDP)."""
+    Fast DDS transports (auv_ppsmc.ros.transport: loopback UDP), else Fast DDS's with
+    localhost discovery (shared memory and loopback UDP)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
-    if transport:
-        graph.use_realtime_transports(env)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if transport:
+        env.update(realtime_environment(env, tempfile.gettempdir()))
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     return env
 
@@ -375,12 +376,11 @@ def main(argv=None):
                              "worktree of another commit) and this tree's at the same time, "
                              'sampled in the same windows: the CPU ratio this / DIR per window')
     parser.add_argument('--floor-default-transport', action='store_true',
-                        help="the floor on Fast DDS's default transports (shared memory), not "
-                             "the product's real-time UDP")
+                        help="the floor on Fast DDS's transports with localhost discovery "
+                             "(shared memory), not the product's real-time loopback UDP")
     parser.add_argument('--json', help='write the numbers here')
     args = parser.parse_args(argv)
-    results_transport = ('default' if args.floor_default_transport
-                         else graph.REALTIME_TRANSPORTS)
+    results_transport = 'default' if args.floor_default_transport else 'loopback-udp'
     lo, hi = graph.domain_range()
     domain = lo + os.getpid() % (hi - lo + 1)
     work = tempfile.mkdtemp(prefix='bench_realtime_')

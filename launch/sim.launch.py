@@ -24,8 +24,10 @@ Arguments (``name:=value``):
 * ``realtime_priority``: real time only (``use_sim_time:=false``): the SCHED_FIFO priority
   (with locked memory) of plant_sim, observer, controller and allocator (default 50, ``0`` =
   the normal scheduler; a node the system refuses it WARNs once and runs on). Real time also
-  gives every node ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` unless that variable (or a Fast DDS
-  profiles file) is set (docs/realtime.md).
+  gives every node UDP transports, no shared memory, unless ``FASTDDS_BUILTIN_TRANSPORTS`` or
+  a Fast DDS profiles file is set: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, or with
+  ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` a loopback-only UDP profile written to the
+  temporary folder (auv_ppsmc.ros.transport, docs/realtime.md).
 
 plant_sim publishes ``/auv/sim/done`` when the scenario ends and then idles; stop the launch
 with Ctrl-C. Every node stops cleanly on any mix of the SIGINTs and SIGTERMs ros2 launch sends
@@ -37,8 +39,10 @@ to ``launch_ros`` through an ``OpaqueFunction``.
 """
 
 import os
+import tempfile
 
 from auv_ppsmc.ros.names import GRAPH, NODES, RECORDER
+from auv_ppsmc.ros.transport import realtime_environment
 
 PACKAGE = 'auv_ppsmc'
 #: The six executables, in start order (recorder first, plant_sim last): the one list.
@@ -62,8 +66,6 @@ BLUEROV2_DRIVER = 'bluerov2_driver'
 MAVLINK_URL = 'udpin:0.0.0.0:14550'
 #: The nodes that get SCHED_FIFO in real time (as auv_ppsmc.ros.graph.CONTROL_CHAIN).
 CONTROL_CHAIN = ('plant_sim', 'observer', 'controller', 'allocator')
-#: Real time: Fast DDS transports (as auv_ppsmc.ros.graph.REALTIME_TRANSPORTS).
-REALTIME_TRANSPORTS = 'UDPv4'
 
 
 def _default_config():
@@ -107,10 +109,7 @@ def node_list(config, use_sim_time='true', bag='runs/sim', record='true', plant_
     if not 0 <= priority <= 99:
         raise ValueError(f'realtime_priority:={priority}: 0 (off) to 99')
     environ = os.environ if environ is None else environ
-    env = {}
-    if not sim_time and not (environ.get('FASTDDS_BUILTIN_TRANSPORTS')
-                             or environ.get('FASTRTPS_DEFAULT_PROFILES_FILE')):
-        env['FASTDDS_BUILTIN_TRANSPORTS'] = REALTIME_TRANSPORTS
+    env = {} if sim_time else realtime_environment(environ, tempfile.gettempdir())
     common = {'use_sim_time': sim_time, 'wait_for': wait_for}
     nodes = []
     for name in EXECUTABLES:

@@ -5,7 +5,9 @@
   from a fixed list, a message class whose interface definition is installed).
 * Message type names from bags or from the graph never import an arbitrary module.
 * The launcher's children get ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the caller set
-  another range, never the deprecated ``ROS_LOCALHOST_ONLY``, and a domain id per launch.
+  another range, never the deprecated ``ROS_LOCALHOST_ONLY``, and a domain id per launch; in
+  real time, in LOCALHOST's place, a Fast DDS profile whose only transport is bound to
+  127.0.0.1 (its behaviour: test/ros/test_transport.py).
 """
 
 import ast
@@ -89,5 +91,11 @@ def test_launcher_environment_is_localhost_by_default(monkeypatch, tmp_path):
     env = graph.child_environment(42, tmp_path)
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert env['ROS_DOMAIN_ID'] == '42' and 'ROS_LOCALHOST_ONLY' not in env
+    monkeypatch.delenv('FASTDDS_BUILTIN_TRANSPORTS', raising=False)
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
+    real_time = graph.child_environment(42, tmp_path, real_time=True)
+    profile = Path(real_time['FASTRTPS_DEFAULT_PROFILES_FILE']).read_text()
+    assert '<address>127.0.0.1</address>' in profile and profile.count('<address>') == 1
+    assert '<useBuiltinTransports>false</useBuiltinTransports>' in profile
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')        # overridable
     assert graph.child_environment(42, tmp_path)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'

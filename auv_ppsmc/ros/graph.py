@@ -29,7 +29,7 @@ import time
 
 from auv_ppsmc.progress import Progress
 from auv_ppsmc.config import dump_parameter_file, load_settings
-from auv_ppsmc.ros import names, topics
+from auv_ppsmc.ros import names, topics, transport
 
 #: Order of start (recorder first, plant_sim last); stop is the reverse, recorder last.
 START_ORDER = names.GRAPH
@@ -126,28 +126,13 @@ def write_graph_yaml(path, sections):
     Path(path).write_text('\n'.join(lines) + '\n', encoding='utf-8')
 
 
-#: Real time: Fast DDS's transports for the graph (unless ``FASTDDS_BUILTIN_TRANSPORTS`` or a
-#: profiles file is set). UDP on loopback, not shared memory: a shared-memory port is a lock
-#: shared with the reader's process, so a reader the scheduler holds back (the recorder and the
-#: reference run at normal priority) or kills can hold up a SCHED_FIFO writer. Measured: with
-#: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (set below) rmw_fastrtps sets the transports itself
-#: and this has no effect: shared memory is used (docs/realtime.md, the transport row).
-REALTIME_TRANSPORTS = 'UDPv4'
-
-
-def use_realtime_transports(env):
-    """Set :data:`REALTIME_TRANSPORTS` in the environment ``env`` unless the user chose Fast
-    DDS's transports (``FASTDDS_BUILTIN_TRANSPORTS`` or a profiles file)."""
-    if not (env.get('FASTDDS_BUILTIN_TRANSPORTS') or env.get('FASTRTPS_DEFAULT_PROFILES_FILE')):
-        env['FASTDDS_BUILTIN_TRANSPORTS'] = REALTIME_TRANSPORTS
-
-
 def child_environment(domain_id, log_dir, real_time=False):
     env = dict(os.environ)
-    if real_time:
-        use_realtime_transports(env)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if real_time:                   # loopback UDP, no shared memory (auv_ppsmc.ros.transport)
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        env.update(transport.realtime_environment(env, log_dir))
     env.setdefault('AMENT_PREFIX_PATH', sys.prefix)
     env['ROS_LOG_DIR'] = str(log_dir)
     env['PYTHONUNBUFFERED'] = '1'
