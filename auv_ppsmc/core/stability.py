@@ -232,37 +232,34 @@ def estimated_pd_loop(dt, k_p, k_d, gain, delay, est_delay, kalman_gain=None):
     n = i_a + (n_d + 1 if est else 0)
 
     def step(z, w):
+        """One tick for the states ``z`` (n x c) and the noises ``w`` (2 x c), column by column
+        (the loop is linear: its matrices are the images of unit columns, all in one pass)."""
         x = z[:2]
-        hist = z[i_h:i_s].reshape(n_h, 2)
-        y = (x if delay == 0 else hist[delay - 1]) + w
+        hist = z[i_h:i_s]                                # n_h pairs, the newest first
+        y = (x if delay == 0 else hist[2 * delay - 2:2 * delay]) + w
         if est:
-            s, acc = z[i_s:i_a].copy(), z[i_a:n]
-            s = f @ s + g_in * acc[n_d]
+            s, acc = z[i_s:i_a], z[i_a:n]
+            s = f @ s + np.outer(g_in, acc[n_d])
             s = s + kalman_gain @ (y - s[:2])
-            p = s.copy()
+            p = s
             for j in range(n_d):
-                p = f @ p + g_in * acc[n_d - 1 - j]
+                p = f @ p + np.outer(g_in, acc[n_d - 1 - j])
             e_hat, e_dot_hat = p[0], p[1]
         else:
-            e_hat, e_dot_hat = y
+            e_hat, e_dot_hat = y[0], y[1]
         u = -k_p * e_hat - k_d * e_dot_hat
-        out = np.zeros(n)
-        out[:2] = a_p @ x + b_p * u
+        out = np.zeros((n, z.shape[1]))
+        out[:2] = a_p @ x + np.outer(b_p, u)
         out[i_h:i_h + 2] = x
-        out[i_h + 2:i_s] = hist[:-1].reshape(-1)
+        out[i_h + 2:i_s] = hist[:-2]
         if est:
             out[i_s:i_a] = s
             out[i_a] = u
             out[i_a + 1:n] = acc[:-1]
         return out, u
 
-    eye, zero_w = np.eye(n), np.zeros(2)
-    cols = [step(eye[j], zero_w) for j in range(n)]
-    m = np.array([c[0] for c in cols]).T
-    c_u = np.array([c[1] for c in cols])
-    ncols = [step(np.zeros(n), np.eye(2)[j]) for j in range(2)]
-    nn = np.array([c[0] for c in ncols]).T
-    d_u = np.array([c[1] for c in ncols])
+    m, c_u = step(np.eye(n), np.zeros((2, n)))
+    nn, d_u = step(np.zeros((n, 2)), np.eye(2))
     c_x = np.zeros((2, n))
     c_x[0, 0] = c_x[1, 1] = 1.0
     return m, nn, c_x, c_u, d_u
@@ -270,6 +267,14 @@ def estimated_pd_loop(dt, k_p, k_d, gain, delay, est_delay, kalman_gain=None):
 
 def _spectral_radius(m):
     return float(np.max(np.abs(np.linalg.eigvals(m))))
+
+
+@functools.lru_cache(maxsize=4096)
+def _estimated_radius(dt, k_p, k_d, gain, delay, est_delay, kalman_gain):
+    """Spectral radius of :func:`estimated_pd_loop` (``kalman_gain`` as a tuple of rows, or
+    None), cached: a live parameter change checks mostly the loops of the last one again."""
+    kg = None if kalman_gain is None else np.array(kalman_gain)
+    return _spectral_radius(estimated_pd_loop(dt, k_p, k_d, gain, delay, est_delay, kg)[0])
 
 
 def _axis_noise(settings):
@@ -328,9 +333,10 @@ def estimator_loop(settings, dt, gains, delay_ticks=None):
         per_axis = [[int(delay_ticks)]] * 6
     radii = []
     for i in range(6):
-        radii.append(max(_spectral_radius(estimated_pd_loop(
-            dt, k[i] * a[i], k[i] + a[i], gn, d, d_est, kg[i])[0])
-            for gn in gains for d in per_axis[i]))
+        kg_i = None if kg[i] is None else tuple(map(tuple, np.asarray(kg[i]).tolist()))
+        radii.append(max(_estimated_radius(float(dt), float(k[i] * a[i]), float(k[i] + a[i]),
+                                           float(gn), int(d), int(d_est), kg_i)
+                         for gn in gains for d in per_axis[i]))
     lo = min(min(d) for d in per_axis)
     hi = max(max(d) for d in per_axis)
     return _worst('ppsmc+estimator', radii, f'through the estimator (assumed latency '

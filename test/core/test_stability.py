@@ -48,3 +48,28 @@ def test_refuse_policy_raises_in_the_simulator():
     s = load('paper', 'rate_hz=100.0', 'stability.policy=refuse', 'duration_s=0.1')
     with pytest.raises(stability.UnstableConfiguration):
         simulate(s)
+
+
+@pytest.mark.parametrize('delay', [0, 1, 4, 17])
+@pytest.mark.parametrize('gain', [0.5, 1.0, 1.7])
+def test_measured_loop_without_estimator_matches_the_delayed_pd_loop(delay, gain):
+    """The loop matrix built in one pass (all unit columns at once) has the spectral radius of
+    the independent closed form with the delay on the actuation (the same characteristic
+    polynomial but for zeros)."""
+    dt, k_p, k_d = 0.01, 4.0, 4.5
+    m = stability.estimated_pd_loop(dt, k_p, k_d, gain, delay, 0)[0]
+    expected = stability.pd_loop_radius(dt, k_p, k_d, gain, delay_ticks=delay)
+    assert stability._spectral_radius(m) == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_cached_radius_of_the_estimated_loop_is_the_computed_one():
+    """The cache of the estimator loop's radius (a live parameter change checks mostly the
+    same loops again) returns what the loop's own matrix gives, for each delay and gain."""
+    s = load('vehicle', 'estimator.enabled=true', 'estimator.pose_latency_s=0.03')
+    kg = stability._kalman_gains(s, 0.01)[0]
+    key = tuple(map(tuple, kg.tolist()))
+    for delay, gain in ((2, 0.5), (3, 1.0), (4, 1.7)):
+        m = stability.estimated_pd_loop(0.01, 4.0, 4.5, gain, delay, 3, kg)[0]
+        for _ in range(2):                                   # computed, then from the cache
+            assert stability._estimated_radius(0.01, 4.0, 4.5, gain, delay, 3, key) == (
+                stability._spectral_radius(m))
