@@ -5,9 +5,9 @@ Measures, in this order and in the same run of this script:
 1. the floor: a plain 100 Hz ``time.sleep`` loop (jitter), and the no-op rclpy chain of the
    graph's shape (``bench/noop_chain.py``: six processes, the same topics, message types, QoS
    and triggers, no work), one or more variants (``--floor``; ``lean-bytes-poll-fifo``: the
-   product's choices and its SCHED_FIFO chain), with the product's transport settings
-   (``--floor-default-transport``: Fast DDS's defaults; both give shared memory with localhost
-   discovery, docs/realtime.md);
+   product's choices and its SCHED_FIFO chain), on the product's real-time transports
+   (auv_ppsmc.ros.transport: loopback UDP; ``--floor-default-transport``: Fast DDS's with
+   localhost discovery, shared memory; docs/realtime.md);
 2. the product: ``auv_ppsmc.ros.graph.launch(..., real_time=True)`` on ``--config``.
 
 For each: CPU per tick of every process after start-up (``/proc/<pid>/stat`` sampled
