@@ -15,6 +15,7 @@ pyplot state), so nothing here needs a display or leaks open figures.
 from collections import namedtuple
 import os
 
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import LogLocator, MaxNLocator
 import numpy as np
@@ -63,9 +64,11 @@ def _colors(runs):
 
 
 def _save(fig, out_path):
-    """Write ``fig`` as a PNG at :data:`DPI` and return the path."""
+    """Write ``fig`` as a PNG at :data:`DPI` and return the path (the pixels of ``savefig``,
+    drawn once: ``savefig`` draws a figure with a layout engine twice)."""
     os.makedirs(os.path.dirname(os.path.abspath(out_path)), exist_ok=True)
-    fig.savefig(out_path, dpi=DPI)
+    fig.set_dpi(DPI)
+    FigureCanvasAgg(fig).print_png(out_path)
     return out_path
 
 
