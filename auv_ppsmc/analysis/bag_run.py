@@ -96,14 +96,16 @@ def read_run(bag_dir, settings):
         if s in ref_twist:
             data['eta_d_dot'][i] = convert.twist_to_vec6(ref_twist[s])
     nominal = Vehicle.nominal(settings)
-    for key, topic in (('theta', topics.name('true_disturbance')),
-                       ('theta_hat', topics.name('estimate'))):
+    # each body force back to the earth frame with the pose its node converted it with: the
+    # true pose (plant_sim), the observer's own (the state estimate, else the measured pose)
+    for key, topic, pose in (('theta', topics.name('true_disturbance'), eta),
+                             ('theta_hat', topics.name('estimate'), data['eta_hat'])):
         if topic not in names:
             continue
         msgs = _stamped(reader, topic)
         force = np.array([convert.wrench_to_vec6(msgs[s]) if s in msgs else [np.nan] * 6
                           for s in stamps])
-        data[key] = nominal.earth_acceleration_from_body_force(eta, force)
+        data[key] = nominal.earth_acceleration_from_body_force(pose, force)
     data['u'] = _arrays_by_tick(_logged(reader, topics.name('thrust')), stamps,
                                 len(settings['thrusters.names']))
     data['saturation'] = _arrays_by_tick(_logged(reader, topics.name('saturation')), stamps, 1,

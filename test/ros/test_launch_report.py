@@ -113,6 +113,30 @@ def test_composed_graph_records_and_reports_like_the_offline_simulator(
     _close({k: graph[k] for k in keys}, {k: offline[k] for k in keys})
 
 
+@pytest.mark.timeout(240)
+def test_graph_with_the_estimator_and_typical_sensors_equals_the_offline_run(
+        tmp_path, ros_domain_id):
+    """config/vehicle.yaml + sensors_typical.yaml (sensor errors in plant_sim, the state
+    estimator in the observer), composed: the bag's metrics equal the offline run's, the
+    observer's error included (its estimate is a body force converted with the observer's own
+    pose, which differs from the true one under sensor errors)."""
+    from auv_ppsmc import config
+    from auv_ppsmc.analysis.bag_run import bag_metrics
+    from auv_ppsmc.ros.graph import launch
+    files = [config.resolve_config('vehicle'), config.resolve_config('sensors_typical')]
+    result = launch(files, [], duration=3, bag_dir=tmp_path / 'bag',
+                    domain_id=ros_domain_id, compose=True, report=False)
+    assert result.exit_status == 0, result.reason
+    graph = bag_metrics(str(tmp_path / 'bag'),
+                        config.load_settings(files).replace(duration_s=3.0))
+    assert cli.main(['sim', '--config', files[0], '--config', files[1], '--duration', '3',
+                     '--json', str(tmp_path / 'offline.json'), '--quiet']) == 0
+    offline = json.loads((tmp_path / 'offline.json').read_text())
+    assert offline['observer_error_rms'] > 0
+    keys = (set(offline) | set(graph)) - SKIP
+    _close({k: graph[k] for k in keys}, {k: offline[k] for k in keys})
+
+
 def test_compose_refuses_respawn(tmp_path, capsys):
     assert cli.main(['launch', '--compose', '--respawn', 'controller', '--bag',
                      str(tmp_path / 'b'), '--duration', '1']) == 2
