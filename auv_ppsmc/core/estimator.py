@@ -38,6 +38,7 @@ offline simulator.
 
 from dataclasses import dataclass
 import functools
+import struct
 
 import numpy as np
 
@@ -46,6 +47,8 @@ from auv_ppsmc.core._settings import from_group
 from auv_ppsmc.core.frames import jacobian_into, jacobian_inv_into, matvec
 from auv_ppsmc.core.navigation import CHANNEL
 from auv_ppsmc.core.vehicle import nominal_earth_acceleration_into
+
+_PACK6 = struct.Struct('6d').pack_into
 
 #: Relative tolerance of "the same value as last tick" (a stale channel), see the docstring.
 STALE_RTOL = 1e-12
@@ -267,6 +270,7 @@ class StateEstimator:
         self.table = gains.table()
         self.nu_var = np.ascontiguousarray(np.maximum(gains.nu_std, 0.0) ** 2)
         self.batch = None
+        self._one = (np.zeros((1, 6)), np.zeros((1, 6)), np.zeros((1, 6)))   # step_one's
 
     @classmethod
     def from_settings(cls, settings, vehicle):
@@ -307,6 +311,23 @@ class StateEstimator:
                              self.last, self.repeats, self.eta_hat, self.nu_hat,
                              self.eta_dot_hat)
         return self.eta_hat.copy(), self.nu_hat.copy(), self.eta_dot_hat.copy()
+
+    def step_one(self, k, eta_m, nu_m, tau_prev=None):
+        """:meth:`step` of one sample (enabled): six floats each in, three lists of six floats
+        out (eta, nu, eta_dot), the inputs packed into arrays kept for it: one kernel call and
+        no numpy operation (the observer node's real-time path)."""
+        if k == 0 or self.batch != 1:
+            self._allocate(1)
+        eta_in, nu_in, tau_in = self._one
+        _PACK6(eta_in, 0, *eta_m)
+        _PACK6(nu_in, 0, *nu_m)
+        _PACK6(tau_in, 0, *((0.0,) * 6 if tau_prev is None else tau_prev))
+        estimator_step_batch(int(k), eta_in, nu_in, tau_in, self.table, self.nu_var,
+                             self.delays, int(self.gains.stale_ticks), self.dt,
+                             self.vehicle.model, self.s_f, self.p_f, self.acc_buf,
+                             self.meas_buf, self.new_buf, self.last, self.repeats, self.eta_hat,
+                             self.nu_hat, self.eta_dot_hat)
+        return self.eta_hat.tolist()[0], self.nu_hat.tolist()[0], self.eta_dot_hat.tolist()[0]
 
 
 def steady_state_gain(dt, eta_var, rate_var, accel_std, walk_std):

@@ -12,6 +12,7 @@ within it integrated in one-period steps, past it a reset. Details: docs/node_gr
 """
 
 from collections import deque
+import math
 import struct
 import sys
 
@@ -188,15 +189,14 @@ class ObserverNode(GraphNode):
     # --- the observer ------------------------------------------------------------------------
 
     def _estimate(self, eta_m, nu_m, tau):
-        """The estimator's (eta, nu, eta_dot) of this state (it restarts with the observer)."""
+        """The estimator's (eta, nu, eta_dot) of this state (it restarts with the observer);
+        with the estimator on, as lists of floats."""
         if not self.estimator.enabled:
             eta_dot = np.einsum('...ij,...j->...i', frames.jacobian(eta_m), nu_m)  # simulate()
             return eta_m, nu_m, eta_dot
         restart = self.prev is None or tau is None or self.k_est is None
         self.k_est = 0 if restart else self.k_est + 1
-        eta, nu, eta_dot = self.estimator.step(self.k_est, eta_m, nu_m,
-                                               None if restart else tau)
-        return eta[0], nu[0], eta_dot[0]
+        return self.estimator.step_one(self.k_est, eta_m, nu_m, None if restart else tau)
 
     def _process(self, state, tau):
         stamp, eta_m, nu_m = state
@@ -211,8 +211,9 @@ class ObserverNode(GraphNode):
             self._publish(stamp, force, finite, eta_dot)
             return
         eta, nu, eta_dot = self._estimate(eta_m, nu_m, tau)
-        if self.estimator.enabled:
+        if self.estimator.enabled:            # floats: no numpy operation before the publish
             self._publish_state(stamp, eta, nu)   # the controller's input: before the AFTSMDO
+            eta, nu, eta_dot = np.array(eta), np.array(nu), np.array(eta_dot)
         state = (stamp, eta, nu)
         if self.prev is None or tau is None:
             self.observer.reset(eta_dot)
@@ -239,8 +240,9 @@ class ObserverNode(GraphNode):
         self._publish(stamp, force, finite, eta_dot)
 
     def _publish_state(self, stamp, eta, nu):
-        """The estimator's state (a non-finite one is not published and restarts it)."""
-        if np.all(np.isfinite(eta)) and np.all(np.isfinite(nu)):
+        """The estimator's state, lists of floats (a non-finite one is not published and
+        restarts it)."""
+        if math.isfinite(sum(eta) + sum(nu)):             # every element (no numpy operation)
             self.clear_fault('state_estimate')
             self.send('state_pose', self.pub_state_pose, pose_bytes(eta, stamp))
             self.send('state_twist', self.pub_state_twist, vec6_bytes(nu, stamp))

@@ -160,6 +160,29 @@ def test_batch_rows_are_independent_filters():
             assert np.allclose(o_b[b], o_s[0], rtol=1e-12, atol=1e-15)
 
 
+@given(st.lists(st.sampled_from(['tick', 'no wrench', 'restart']), min_size=5, max_size=40),
+       st.integers(0, 2 ** 32 - 1))
+def test_one_sample_path_is_the_batch_path_bit_for_bit(events, seed):
+    """step_one (floats, the observer node's real-time path) gives what step gives, to the
+    bit, through ticks without a wrench and restarts (k = 0); with latency and held values,
+    so that its buffers matter."""
+    s = config.load_settings([config.resolve_config('vehicle'),
+                              config.resolve_config('sensors_typical')])
+    nominal = Vehicle.nominal(s)
+    rng = np.random.default_rng(seed)
+    batch, one = StateEstimator.from_settings(s, nominal), StateEstimator.from_settings(s, nominal)
+    k = 0
+    for event in events:
+        k = 0 if event == 'restart' else k + 1
+        eta = rng.normal(size=6) * 0.1 + np.array([1, 2, 3, 0.1, 0.2, 0.3])
+        nu, tau = rng.normal(size=6) * 0.1, rng.normal(size=6) * 10
+        tau = None if event == 'no wrench' else tau
+        want = batch.step(k, eta, nu, tau)
+        got = one.step_one(k, eta.tolist(), nu.tolist(), None if tau is None else tau.tolist())
+        for w, g in zip(want, got):
+            assert type(g) is list and np.array_equal(w[0], np.array(g))
+
+
 @pytest.mark.parametrize('name', ['vehicle'])
 def test_vehicle_gains_load(name):
     g = EstimatorGains.from_settings(config.load_settings([config.resolve_config(name)]))
