@@ -231,6 +231,9 @@ class NavigationSensor:
         self._use_white = bool(np.any(spec.noise_std > 0))
         self._use_walk = bool(np.any(spec.bias_walk > 0))
         self._use_drop = bool(np.any(spec.dropout_probability > 0))
+        self._sqrt_dt = np.sqrt(self.dt)
+        self._empty = (np.empty((0, 12)), np.empty((0, N_GROUPS)))     # draws not used
+        self._one = (np.empty((1, 12)), np.empty((1, 12), bool))       # measure_one's
         self.reset()
 
     @classmethod
@@ -294,22 +297,47 @@ class NavigationSensor:
             self.fresh = self.fresh_all.reshape(shape + (12,))
             self.error = np.zeros(shape + (12,))
             return x[..., :6], x[..., 6:]
-        empty = np.empty((0, 12))
-        n_white = self._normal('white', nb) if self._use_white else empty
-        n_walk = self._normal('walk', nb) if self._use_walk and not first else empty
-        if not (self._use_drop and not first):
-            u_drop = np.empty((0, N_GROUPS))
-        elif self.streams is None:
-            u_drop = self.rng.random((nb, N_GROUPS))
-        else:
-            u_drop = self.streams.draw('drop', N_GROUPS)
+        n_white, n_walk, u_drop = self._draws(nb, first)
         out = np.empty((nb, 12))
         fresh = np.empty((nb, 12), bool)
         measure_batch(k, first, xb, self.bias, n_white, n_walk, u_drop, self.table, self.delay,
-                      self.period, np.sqrt(self.dt), self.ring, self.held, self.outage, fresh,
+                      self.period, self._sqrt_dt, self.ring, self.held, self.outage, fresh,
                       out)
         self.k = k + 1
         self.fresh = fresh.reshape(shape + (12,))
         self.error = (out - xb).reshape(shape + (12,))
         out = out.reshape(shape + (12,))
         return out[..., :6], out[..., 6:]
+
+    def measure_one(self, t, x):
+        """:meth:`measure` of one true state x ((12,) float64) as (eta, nu) lists of floats:
+        the same draws and values, written into arrays kept for it, so that a tick makes one
+        kernel call and no numpy operation (plant_sim's path); ``fresh`` and ``error`` are
+        not kept (None). The first call, and any other x, take :meth:`measure`."""
+        if (self.batch != 1 or not self.active or type(x) is not np.ndarray
+                or x.shape != (12,) or x.dtype != np.float64 or not x.flags.c_contiguous):
+            eta, nu = self.measure(t, x)
+            return np.asarray(eta, float).tolist(), np.asarray(nu, float).tolist()
+        k = int(round(t / self.dt))
+        n_white, n_walk, u_drop = self._draws(1, False)
+        out, fresh = self._one
+        measure_batch(k, False, x.reshape(1, 12), self.bias, n_white, n_walk, u_drop,
+                      self.table, self.delay, self.period, self._sqrt_dt, self.ring, self.held,
+                      self.outage, fresh, out)
+        self.k = k + 1
+        self.fresh = self.error = None
+        values = out.tolist()[0]
+        return values[:6], values[6:]
+
+    def _draws(self, nb, first):
+        """This tick's random numbers: white noise, bias walk (not on the first call), dropout
+        uniforms (not on the first call), in that order; empty where not used."""
+        n_white = self._normal('white', nb) if self._use_white else self._empty[0]
+        n_walk = self._normal('walk', nb) if self._use_walk and not first else self._empty[0]
+        if not (self._use_drop and not first):
+            u_drop = self._empty[1]
+        elif self.streams is None:
+            u_drop = self.rng.random((nb, N_GROUPS))
+        else:
+            u_drop = self.streams.draw('drop', N_GROUPS)
+        return n_white, n_walk, u_drop

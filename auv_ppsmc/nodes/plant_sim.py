@@ -208,7 +208,7 @@ class PlantSimNode(GraphNode):
         self.recent_stamps.append(stamp)
         x = self.x.tolist() if x is None else x
         if self.sensor.active:
-            eta_m, nu_m = self.sensor.measure(self.k * self.dt, self.x)
+            eta_m, nu_m = self.sensor.measure_one(self.k * self.dt, self.x)
         else:                           # exact navigation: the true state (as measure gives)
             eta_m, nu_m = x[:6], x[6:]
         self.send('pose', self.pub_pose, pose_bytes(eta_m, stamp))

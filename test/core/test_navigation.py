@@ -162,3 +162,22 @@ def test_a_sensor_started_during_a_run_holds_its_first_sample_over_the_latency()
     out = [np.concatenate(sensor.measure(k * DT, xs[k]), -1) for k in range(40, 60)]
     out = np.array(out)[:, 0, 0]
     assert np.allclose(out[:4], 0.40) and np.allclose(out[4:], (np.arange(44, 60) - 3) * 0.01)
+
+
+@pytest.mark.parametrize('figures', [
+    dict(noise_std=0.01, bias_walk=0.002, quantization=0.001, latency_s=0.02,
+         update_period_s=0.03, dropout_probability=0.05, dropout_duration_s=0.05),
+    dict(noise_std=0.01),
+    dict(latency_s=0.01, dropout_probability=0.1, dropout_duration_s=0.1),
+])
+def test_one_state_path_is_measure_bit_for_bit(figures):
+    """measure_one (lists of floats, plant_sim's path) delivers what measure delivers, to the
+    bit, with every error source drawing (the same random numbers in the same order)."""
+    xs = np.random.default_rng(3).normal(size=(300, 12))
+    batch = NavigationSensor(spec(**figures), DT, seed=11)
+    one = NavigationSensor(spec(**figures), DT, seed=11)
+    for k, x in enumerate(xs):
+        want = np.concatenate(batch.measure(k * DT, x))
+        eta, nu = one.measure_one(k * DT, x)
+        assert type(eta) is list and type(nu) is list
+        assert np.array_equal(want, np.array(eta + nu))
