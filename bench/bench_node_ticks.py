@@ -12,7 +12,12 @@ the middleware adds per message is not in it (``bench/noop_chain.py`` measures t
 Usage::
 
     python bench/bench_node_ticks.py [--ticks 1000] [--nodes controller,observer]
-        [--profile 15] [--json bench/results/node_ticks.json]
+        [--config vehicle --config sensors_typical] [--profile 15]
+        [--json bench/results/node_ticks.json]
+
+``--config`` (repeatable, default ``default``): the parameter files the nodes get (as
+``--params-file``) and the offline run uses; with the estimator on, the controller takes the
+observer's ``/auv/state_estimate/*`` instead of the measured state.
 """
 
 import argparse
@@ -40,9 +45,10 @@ from auv_ppsmc.ros.topics import name  # noqa: E402
 NODES = ('reference', 'observer', 'controller', 'allocator', 'plant_sim')
 
 
-def scenario():
-    """Arrays of one offline run of config/default.yaml (100 Hz): the graph's per-tick data."""
-    settings = config.load_settings([config.resolve_config('default')])
+def scenario(paths):
+    """Arrays of one offline run of the configuration files ``paths`` (100 Hz): the graph's
+    per-tick data."""
+    settings = config.load_settings(paths)
     run = simulate(settings, duration=12.0)
     d = {k: np.asarray(v)[:, 0] if np.ndim(v) == 3 else np.asarray(v) for k, v in run.data.items()}
     d['eta_d_ddot'] = np.gradient(d['eta_d_dot'], run.t, axis=0)
@@ -54,6 +60,8 @@ def inputs(d, k, stamp):
     return {
         name('pose'): pose_bytes(d['eta'][k], stamp),
         name('twist'): vec6_bytes(d['nu'][k], stamp),
+        name('state_pose'): pose_bytes(d['eta'][k], stamp),
+        name('state_twist'): vec6_bytes(d['nu'][k], stamp),
         name('reference_pose'): pose_bytes(d['eta_d'][k], stamp),
         name('reference_twist'): vec6_bytes(d['eta_d_dot'][k], stamp, 'map_ned'),
         name('reference_accel'): vec6_bytes(d['eta_d_ddot'][k], stamp, 'map_ned'),
@@ -73,7 +81,7 @@ def make(node_name, context):
     return node, callbacks
 
 
-def one_tick(node_name, node, callbacks, data):
+def one_tick(node_name, node, callbacks, data, state=('pose', 'twist')):
     """Deliver one tick's inputs ``data`` (from :func:`inputs`) to the node."""
     if node_name == 'plant_sim':
         callbacks[name('thrust')](data[name('thrust')])
@@ -82,17 +90,20 @@ def one_tick(node_name, node, callbacks, data):
     order = {'reference': ('pose',),
              'observer': ('wrench_achieved', 'pose', 'twist'),
              'controller': ('reference_pose', 'reference_twist', 'reference_accel', 'estimate',
-                            'pose', 'twist'),
+                            *state),
              'allocator': ('wrench_command',)}[node_name]
     for key in order:
         callbacks[name(key)](data[name(key)])
 
 
-def measure(node_name, d, ticks, profile):
+def measure(node_name, d, ticks, profile, paths=()):
     context = rclpy.Context()
-    rclpy.init(context=context)
+    rclpy.init(context=context, args=['--ros-args'] + [
+        a for path in paths for a in ('--params-file', path)])
     try:
         node, callbacks = make(node_name, context)
+        estimated = node.get_parameter_or('estimator.enabled', None).value
+        state = ('state_pose', 'state_twist') if estimated else ('pose', 'twist')
         if node_name == 'plant_sim':
             node.begin()
 
@@ -101,7 +112,7 @@ def measure(node_name, d, ticks, profile):
             c0 = time.process_time()
             if profiler:
                 profiler.enable()
-            one_tick(node_name, node, callbacks, data)
+            one_tick(node_name, node, callbacks, data, state)
             if profiler:
                 profiler.disable()
             return time.process_time() - c0
@@ -133,12 +144,15 @@ def main():
     parser.add_argument('--nodes', default=','.join(NODES))
     parser.add_argument('--profile', type=int, default=0, metavar='N',
                         help='print the N functions of most own time (paced ticks, cProfile)')
+    parser.add_argument('--config', action='append', metavar='YAML',
+                        help='parameter file (repeatable; a bare name: the packaged one)')
     parser.add_argument('--json')
     args = parser.parse_args()
-    d = scenario()
+    paths = [config.resolve_config(c) for c in args.config or ['default']]
+    d = scenario(paths)
     results = {}
     for node_name in args.nodes.split(','):
-        r = measure(node_name, d, args.ticks, args.profile)
+        r = measure(node_name, d, args.ticks, args.profile, paths)
         results[node_name] = r
         print(f'{node_name}: {r["hot_us_per_tick"]:.0f} us per tick hot, '
               f'{r["paced_us_per_tick"]:.0f} us paced at 100 Hz', flush=True)
