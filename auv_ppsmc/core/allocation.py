@@ -140,6 +140,7 @@ class Allocator:
         lower = -np.asarray(upper, float) if lower is None else lower
         self.upper = np.ascontiguousarray(upper, dtype=np.float64).reshape(self.n)
         self.lower = np.ascontiguousarray(lower, dtype=np.float64).reshape(self.n)
+        self._limits = (self.lower.tolist(), self.upper.tolist())    # within_limits' floats
         if not (np.all(self.upper > 0) and np.all(self.lower < 0)):
             raise ValueError('thrust limits must be lower < 0 < upper for every thruster')
         self.max_thrust = float(max(np.max(self.upper), np.max(-self.lower)))
@@ -200,10 +201,18 @@ class Allocator:
     def within_limits(self, u, tolerance=1e-9):
         """Whether thrusts ``u`` (..., n) lie within every thruster's limits (relative
         ``tolerance``)."""
-        u = np.asarray(u, float)
-        if u.ndim == 1 and u.shape == self.upper.shape:     # one command (the nodes): no numpy
-            upper, lower = self.upper.tolist(), self.lower.tolist()
+        values = u if type(u) in (list, tuple) else None     # a node's command: no numpy
+        if values is None:
+            u = np.asarray(u, float)
+            if u.ndim == 1 and u.shape == self.upper.shape:
+                values = u.tolist()
+        if values is not None and len(values) == self.n:
+            lower, upper = self._limits
             k = 1 + tolerance
-            return all(lo * k <= x <= hi * k for x, lo, hi in zip(u.tolist(), lower, upper))
+            try:
+                return all(lo * k <= x <= hi * k for x, lo, hi in zip(values, lower, upper))
+            except (TypeError, ValueError):                   # nested: numpy decides
+                pass
+        u = np.asarray(u, float)
         return bool(np.all(u <= self.upper * (1 + tolerance))
                     and np.all(u >= self.lower * (1 + tolerance)))

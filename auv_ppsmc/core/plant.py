@@ -17,6 +17,8 @@ from auv_ppsmc.core.frames import (add6, angle_terms, axpy6, earth_rates_of, jac
 from auv_ppsmc.core.vehicle import (M_A, M_INV, ZERO6, Vehicle, bias_force, body_acceleration,
                                     mat6_vec)
 
+_FLOAT64 = np.dtype(np.float64)
+
 
 # --- per-sample kernels (scalar tuples, see core.frames) --------------------------------------
 @njit
@@ -288,9 +290,10 @@ class Plant:
         """Classical RK4 over [t, t + dt] in ``substeps`` steps, tau held."""
         if (not self.current.active and type(x) is np.ndarray and x.shape == (12,)
                 and type(tau) is np.ndarray and tau.shape == (6,)):
-            return rk4_one(self.vehicle.model, x.astype(np.float64, copy=False),  # one call
-                           tau.astype(np.float64, copy=False), float(t), float(dt),
-                           int(substeps), float(self.disturbance_scale))
+            return rk4_one(self.vehicle.model,                                    # one call
+                           x if x.dtype is _FLOAT64 else x.astype(np.float64),
+                           tau if tau.dtype is _FLOAT64 else tau.astype(np.float64),
+                           float(t), float(dt), int(substeps), float(self.disturbance_scale))
         (x_b, tau_b), batch = as_batch(x, tau, n=(12, 6))
         table = self.disturbance_table(self.stage_times(t, dt, substeps))
         return self.step_batch(x_b, tau_b, dt, substeps, table).reshape(batch + (12,))

@@ -25,8 +25,8 @@ from auv_ppsmc.core import frames, stability
 from auv_ppsmc.core.estimator import StateEstimator
 from auv_ppsmc.core.observer import Aftsmdo, ObserverGains, ObserverState
 from auv_ppsmc.core.vehicle import Vehicle
-from auv_ppsmc.ros.convert import (array_bytes, array_label, eta_of, eta_to_pose,
-                                   pose_bytes, pose_to_eta, vec6_bytes, vec6_of, vec6_to_twist)
+from auv_ppsmc.ros.convert import (array_bytes, array_label, eta_floats_of, eta_to_pose,
+                                   pose_bytes, pose_to_eta, vec6_bytes, vec6_to_twist)
 from auv_ppsmc.ros.node_util import Diagnostics, run
 from auv_ppsmc.ros.graph_node import GraphNode
 from auv_ppsmc.ros.joins import StampJoin
@@ -125,7 +125,7 @@ class ObserverNode(GraphNode):
 
     def on_wrench(self, sample):
         stamp = sample.stamp_ns
-        tau = vec6_of(sample)
+        tau = sample.values                      # six floats (no numpy before the kernel)
         self.latest_wrench = (stamp, tau)
         if self.lockstep:
             self.wrenches[stamp] = tau
@@ -136,9 +136,9 @@ class ObserverNode(GraphNode):
 
     def on_part(self, part, sample):
         for stamp, parts in self.join.add(part, sample.stamp_ns, sample):
-            eta = eta_of(parts['pose'], psi_hint=self.yaw)
+            eta = eta_floats_of(parts['pose'], psi_hint=self.yaw)
             self.yaw = eta[5]
-            state = (stamp, eta, vec6_of(parts['twist']))
+            state = (stamp, eta, parts['twist'].values)     # tuples of floats
             if self.lockstep:
                 self.waiting.append(state)
                 if len(self.waiting) > DATA_DEPTH:

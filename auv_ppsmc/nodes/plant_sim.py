@@ -123,6 +123,7 @@ class PlantSimNode(GraphNode):
         self.nominal = Vehicle.nominal(settings)
         allocator = Allocator.from_settings(settings)
         self.b = allocator.b
+        self.b_rows = self.b.tolist()            # held_wrench's floats
         self.failed = np.asarray(settings['thrusters.failed'], bool)
         self.fault = ThrusterFault.from_settings(settings)
         self.within_limits = allocator.within_limits
@@ -347,7 +348,7 @@ class PlantSimNode(GraphNode):
         if self._held_wrench[0] != key:
             wrench = np.zeros(6)
             if live:
-                rows = self.b.tolist()
+                rows = self.b_rows
                 used = [0.0 if f else x for x, f in zip(u.tolist(), failed.tolist())]
                 _PACK6(wrench, 0, *(sum(c * x for c, x in zip(row, used)) for row in rows))
             self._held_wrench = (key, wrench)
@@ -380,13 +381,14 @@ class PlantSimNode(GraphNode):
     # --- inputs ------------------------------------------------------------------------------
 
     def on_thrust(self, sample):
-        u = np.array(sample[1])
-        if u.shape != (self.b.shape[1],):
+        values = sample[1]                       # floats: checked without numpy
+        if len(values) != self.b.shape[1]:
             self.drop('thrust', validate.LENGTH)
             return
-        if not self.within_limits(u):
+        if not self.within_limits(values):
             self.drop('thrust', validate.THRUST_LIMIT)
             return
+        u = np.array(values)
         if self.lockstep:
             self.u_queue.append(u)
             self.try_advance()

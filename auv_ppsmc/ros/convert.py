@@ -14,8 +14,8 @@ Topic contract (frames: ``map_ned`` = NED earth frame, ``base_link_frd`` = FRD b
 
 Two forms of each conversion: message objects (``eta_to_pose``, ``pose_to_eta``, ...; tests,
 tools, the bag reader) and the per-tick fast path of the nodes, CDR bytes out (``pose_bytes``,
-``vec6_bytes``, ``array_bytes``) and decoded samples in (``eta_of``, ``vec6_of``), through
-:mod:`auv_ppsmc.ros.wire`. Both give the same message on the wire.
+``vec6_bytes``, ``array_bytes``) and decoded samples in (``eta_of``, ``eta_floats_of``,
+``vec6_of``), through :mod:`auv_ppsmc.ros.wire`. Both give the same message on the wire.
 
 Rotations come from :mod:`auv_ppsmc.core.frames`; nothing here re-implements them.
 """
@@ -179,8 +179,13 @@ def array_bytes(values, label):
 
 def eta_of(sample, psi_hint=None):
     """eta (6,) of a decoded PoseStamped sample (as :func:`pose_to_eta`)."""
+    return np.array(eta_floats_of(sample, psi_hint))
+
+
+def eta_floats_of(sample, psi_hint=None):
+    """:func:`eta_of` as a tuple of six floats (no numpy)."""
     v = sample.values
-    return np.array(v[:3] + angles_of_quaternion(v[3], v[4], v[5], v[6], psi_hint))
+    return v[:3] + angles_of_quaternion(v[3], v[4], v[5], v[6], psi_hint)
 
 
 def vec6_of(sample):

@@ -88,3 +88,16 @@ def test_allocate_one_gives_the_floats_of_allocate(tau, mode, failed):
     assert all(type(v) is float for v in u1 + achieved1) and type(ratio1) is float
     assert u1 == np.asarray(u).tolist() and achieved1 == np.asarray(achieved).tolist()
     assert ratio1 == float(ratio)
+
+
+@given(st.lists(st.one_of(st.floats(-700, 700), st.just(float('nan')), st.just(float('inf'))),
+                min_size=8, max_size=8))
+def test_within_limits_of_floats_is_that_of_the_array(u):
+    """within_limits of a list (plant_sim's path, no numpy) answers as for the array, and as
+    the elementwise bounds: lower (1 + tol) <= u <= upper (1 + tol)."""
+    alloc = Allocator.from_settings(config.load_settings())
+    want = bool(np.all(np.asarray(u) <= alloc.upper * (1 + 1e-9))
+                and np.all(np.asarray(u) >= alloc.lower * (1 + 1e-9)))
+    assert alloc.within_limits(u) is want
+    assert alloc.within_limits(tuple(u)) is want
+    assert alloc.within_limits(np.asarray(u)) is want
