@@ -129,7 +129,11 @@ warm_kernels() {
 if [ "$want_deps" != "$have_deps" ]; then
     say "installing auv_ppsmc with its dependencies (a fresh machine: under a minute)"
     # Build tools first: the package is built with --no-build-isolation against these.
-    use_uv || say "uv not available: installing with pip"
+    if [ "${AUV_PPSMC_INSTALLER:-uv}" != uv ]; then
+        say "AUV_PPSMC_INSTALLER=${AUV_PPSMC_INSTALLER}: installing with pip"
+    else
+        use_uv || say "uv not available: installing with pip"
+    fi
     pip_install 'setuptools<80' wheel
     install_package '[pip-ros,test,cluster]'
     warm_kernels
