@@ -85,8 +85,8 @@ install_package() {
 # uv when it can be had (see the top), else pip. pip_install ARGS... [-- UV_ONLY_ARGS...]
 UV=()
 use_uv() {
-    [ "${AUV_PPSMC_INSTALLER:-uv}" = uv ] || return 1
-    [ -x "$VENV/bin/uv" ] || "${PIP[@]}" install uv >/dev/null 2>&1 || return 1
+    [ "${AUV_PPSMC_INSTALLER:-uv}" = uv ] || return 1          # 1: pip asked for
+    [ -x "$VENV/bin/uv" ] || "${PIP[@]}" install uv >/dev/null 2>&1 || return 2
     UV=("$VENV/bin/uv" pip install --quiet --python "$VENV/bin/python")
 }
 pip_install() {
@@ -129,11 +129,10 @@ warm_kernels() {
 if [ "$want_deps" != "$have_deps" ]; then
     say "installing auv_ppsmc with its dependencies (a fresh machine: under a minute)"
     # Build tools first: the package is built with --no-build-isolation against these.
-    if [ "${AUV_PPSMC_INSTALLER:-uv}" != uv ]; then
-        say "AUV_PPSMC_INSTALLER=${AUV_PPSMC_INSTALLER}: installing with pip"
-    else
-        use_uv || say "uv not available: installing with pip"
-    fi
+    use_uv || case $? in
+        1) say "AUV_PPSMC_INSTALLER=${AUV_PPSMC_INSTALLER}: installing with pip" ;;
+        *) say "uv not available: installing with pip" ;;
+    esac
     pip_install 'setuptools<80' wheel
     install_package '[pip-ros,test,cluster]'
     warm_kernels

@@ -201,18 +201,12 @@ class Allocator:
     def within_limits(self, u, tolerance=1e-9):
         """Whether thrusts ``u`` (..., n) lie within every thruster's limits (relative
         ``tolerance``)."""
-        values = u if type(u) in (list, tuple) else None     # a node's command: no numpy
-        if values is None:
-            u = np.asarray(u, float)
-            if u.ndim == 1 and u.shape == self.upper.shape:
-                values = u.tolist()
-        if values is not None and len(values) == self.n:
+        k = 1 + tolerance
+        if type(u) in (list, tuple) and len(u) == self.n:    # a node's command: no numpy
             lower, upper = self._limits
-            k = 1 + tolerance
             try:
-                return all(lo * k <= x <= hi * k for x, lo, hi in zip(values, lower, upper))
+                return all(lo * k <= x <= hi * k for x, lo, hi in zip(u, lower, upper))
             except (TypeError, ValueError):                   # nested: numpy decides
                 pass
         u = np.asarray(u, float)
-        return bool(np.all(u <= self.upper * (1 + tolerance))
-                    and np.all(u >= self.lower * (1 + tolerance)))
+        return bool(np.all(u <= self.upper * k) and np.all(u >= self.lower * k))
