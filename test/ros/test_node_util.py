@@ -312,16 +312,16 @@ def test_watchdog_fires_only_unfed_then_every_period_until_fed(context):
         end = time.monotonic() + 0.3
         while time.monotonic() < end:
             dog.feed()
+            fed = time.monotonic()               # at or after the feed's own clock reading
             executor.spin_once(timeout_sec=0.01)
         assert fired == [] and not dog.expired
         assert resets == []                      # a feed does not touch the timer
         dog._timer = timer
-        stopped = time.monotonic()
-        guard = stopped + 30.0
+        guard = time.monotonic() + 30.0
         while len(fired) < 3 and time.monotonic() < guard:
             executor.spin_once(timeout_sec=0.01)
         assert len(fired) >= 3 and dog.expired
-        assert fired[0] - stopped >= 2.0 - 0.05                 # not before the timeout
+        assert fired[0] - fed >= 2.0 - 0.05       # not before the timeout from the last feed
         dog.feed()
         assert not dog.expired
         count = len(fired)
