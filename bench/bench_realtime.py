@@ -87,6 +87,40 @@ def cpu_sample(pids):
     return {name: graph.cpu_seconds(pid) for name, pid in pids.items()}
 
 
+def thread_cpu(pid):
+    """{thread group: CPU s} of a running process: ``main`` (the thread whose id is the
+    process's), else the thread's name without its digits (``dds.udp.7410`` -> ``dds.udp``)."""
+    out = {}
+    try:
+        tasks = list(Path(f'/proc/{pid}/task').iterdir())
+    except OSError:
+        return out
+    tick = os.sysconf('SC_CLK_TCK')
+    for task in tasks:
+        try:
+            stat = (task / 'stat').read_text()
+        except OSError:
+            continue
+        comm = stat[stat.index('(') + 1:stat.rindex(')')]
+        fields = stat.rsplit(')', 1)[1].split()
+        group = 'main' if task.name == str(pid) else comm.rstrip('0123456789').rstrip('.')
+        out[group] = out.get(group, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def threads_sample(pids):
+    return {name: thread_cpu(pid) for name, pid in pids.items()}
+
+
+def threads_per_tick(before, after, ticks):
+    """{process: {thread group: ms of CPU per tick}} over a window of ``ticks`` ticks."""
+    out = {}
+    for name, groups in after.items():
+        old = before.get(name, {})
+        out[name] = {g: (v - old.get(g, 0.0)) / ticks * 1e3 for g, v in sorted(groups.items())}
+    return out
+
+
 def cpu_per_tick(before, after, ticks):
     """{name: ms of CPU per tick} over a window of ``ticks`` ticks, plus the total."""
     out = {n: (after[n] - before[n]) / ticks * 1e3 for n in before
@@ -177,11 +211,11 @@ def _float(values, key):
 
 
 def run_product(config, warmup, window, work, overrides=(), launch_options=None,
-                beside=None, windows=1):
+                beside=None, windows=1, threads=False):
     """One real-time launch of the graph: CPU per tick per node after start-up, messages per
     tick, per-node latency, plant_sim's latency and jitter. ``beside``: {name: pid} of other
     processes (the floor running at the same time) sampled in the same ``windows`` windows of
-    ``window`` s each."""
+    ``window`` s each; ``threads``: also per thread group of each process (:func:`thread_cpu`)."""
     duration = warmup + windows * window + 2.0
     run_dir = Path(work) / 'product'
     box = {}
@@ -199,10 +233,14 @@ def run_product(config, warmup, window, work, overrides=(), launch_options=None,
             pids[module.rsplit('.', 1)[-1]] = pid
         others = dict(beside or {})
         for _ in range(windows):
+            per0 = threads_sample({**pids, **{'beside ' + k: v for k, v in others.items()}}) \
+                if threads else None
             before, other0, t0 = cpu_sample(pids), cpu_sample(others), time.monotonic()
             time.sleep(window)
-            samples.append((before, cpu_sample(pids), other0, cpu_sample(others),
-                            time.monotonic() - t0))
+            after, other1, seconds = cpu_sample(pids), cpu_sample(others), time.monotonic() - t0
+            per1 = threads_sample({**pids, **{'beside ' + k: v for k, v in others.items()}}) \
+                if threads else None
+            samples.append((before, after, other0, other1, seconds, per0, per1))
 
     thread = threading.Thread(target=sampler, daemon=True)
     thread.start()
@@ -215,9 +253,11 @@ def run_product(config, warmup, window, work, overrides=(), launch_options=None,
     out = {'exit_status': result.exit_status, 'reason': result.reason,
            'return_codes': dict(result.return_codes), 'ticks': result.ticks, 'nodes': {},
            'windows': []}
-    for before, after, other0, other1, seconds in samples:
+    for before, after, other0, other1, seconds, per0, per1 in samples:
         window_out = {'seconds': seconds,
                       'cpu_ms_per_tick': cpu_per_tick(before, after, seconds * 100.0)}
+        if per0 is not None:
+            window_out['threads_ms_per_tick'] = threads_per_tick(per0, per1, seconds * 100.0)
         if beside:
             window_out['beside_cpu_ms_per_tick'] = cpu_per_tick(other0, other1, seconds * 100.0)
             window_out['ratio'] = (window_out['cpu_ms_per_tick']['total']
@@ -242,7 +282,7 @@ def run_product(config, warmup, window, work, overrides=(), launch_options=None,
 
 
 def run_side_by_side(config, options, warmup, window, windows, work, domain, overrides=(),
-                     transport=True):
+                     transport=True, threads=False):
     """The floor (the no-op chain with ``options``) and the product at the same time, on their
     own domains, sampled in the same windows: the same machine state for both, whatever the
     machine does meanwhile. Returns the product's result with a ratio per window."""
@@ -250,7 +290,8 @@ def run_side_by_side(config, options, warmup, window, windows, work, domain, ove
     try:
         time.sleep(2.0)
         product = run_product(config, warmup, window, work, overrides,
-                              beside={r: p.pid for r, p in procs.items()}, windows=windows)
+                              beside={r: p.pid for r, p in procs.items()}, windows=windows,
+                              threads=threads)
     finally:
         counters = stop_floor(procs)
     product['floor_options'] = options
@@ -294,7 +335,8 @@ def node_pids(launcher_pid):
     return pids
 
 
-def run_beside_tree(tree, config, warmup, window, windows, work, domain, overrides=()):
+def run_beside_tree(tree, config, warmup, window, windows, work, domain, overrides=(),
+                    threads=False):
     """The product of another source tree ``tree`` (a worktree of another commit) launched in
     real time on its own domain, and this tree's product beside it, sampled in the same
     windows: an A/B of two commits in the same machine state. Ratio: this tree / ``tree``."""
@@ -316,7 +358,7 @@ def run_beside_tree(tree, config, warmup, window, windows, work, domain, overrid
         time.sleep(2.0)
         pids = node_pids(launcher.pid)
         product = run_product(config, warmup, window, work, overrides, beside=pids,
-                              windows=windows)
+                              windows=windows, threads=threads)
     finally:
         graph.interrupt(launcher, timeout=30)
         log.close()
@@ -378,6 +420,9 @@ def main(argv=None):
     parser.add_argument('--floor-default-transport', action='store_true',
                         help="the floor on Fast DDS's transports with localhost discovery "
                              "(shared memory), not the product's real-time loopback UDP")
+    parser.add_argument('--threads', action='store_true',
+                        help='--side-by-side and --beside-tree: also CPU per tick of each '
+                             "process's thread groups (main, dds.udp, ...), both sides")
     parser.add_argument('--json', help='write the numbers here')
     args = parser.parse_args(argv)
     results_transport = 'default' if args.floor_default_transport else 'loopback-udp'
@@ -401,11 +446,12 @@ def main(argv=None):
         results['side_by_side'] = run_side_by_side(
             args.config, FLOORS[args.side_by_side], args.warmup, args.window, args.windows,
             Path(work) / 'side', domain + 1 if domain + 1 <= hi else lo, args.set,
-            transport=not args.floor_default_transport)
+            transport=not args.floor_default_transport, threads=args.threads)
     if args.beside_tree:
         results['beside_tree'] = run_beside_tree(
             args.beside_tree, args.config, args.warmup, args.window, args.windows,
-            Path(work) / 'ab', domain + 2 if domain + 2 <= hi else lo, args.set)
+            Path(work) / 'ab', domain + 2 if domain + 2 <= hi else lo, args.set,
+            threads=args.threads)
     results['machine']['load_avg_after'] = os.getloadavg()
     print(table(results))
     side = results.get('side_by_side')
@@ -414,6 +460,11 @@ def main(argv=None):
             print(f'side by side, window {i + 1}: product {w["cpu_ms_per_tick"]["total"]:.2f}, '
                   f'floor {w["beside_cpu_ms_per_tick"]["total"]:.2f} ms/tick: ratio '
                   f'{w["ratio"]:.2f}')
+    for key in ('side_by_side', 'beside_tree'):
+        for i, w in enumerate((results.get(key) or {}).get('windows', [])):
+            for proc, groups in w.get('threads_ms_per_tick', {}).items():
+                print(f'{key} window {i + 1} threads, {proc}: '
+                      + ', '.join(f'{g} {v:.3f}' for g, v in groups.items() if v > 0))
     ab = results.get('beside_tree')
     if ab:
         for i, w in enumerate(ab['windows']):
