@@ -237,3 +237,65 @@ def test_big_endian_bytes_decode_too():
     sample = wire.decode_stamped(b'\x00\x00\x00\x00' + body, 7)
     assert (sample.sec, sample.nanosec, sample.frame) == (5, 6, 'm')
     assert sample.values == (math.pi,) * 7
+
+
+#: (label, length) of a stream's arrays: mostly the one before, as a subscription gets them.
+ARRAY_SHAPES = st.sampled_from([('u', 8)] * 4 + [('v', 8), ('u', 7), ('thrusters:h1,h2', 2),
+                                                 ('', 0)])
+
+
+@given(messages=st.lists(st.tuples(ARRAY_SHAPES, st.sampled_from([0, 0, 0, 1, 2, 3, 4, 5]),
+                                   st.integers(0, 300)), min_size=1, max_size=12))
+def test_an_array_decoder_equals_decode_array_message_for_message(messages):
+    """A subscription's array decoder (the last array's prefix kept) returns what decode_array
+    returns, or raises WireError where it does, over a stream whose labels, lengths, layouts
+    (ours; rclpy's with a data offset or a second dimension; big endian) change."""
+    decode = wire.array_decoder()
+    for k, ((label, n), kind, cut) in enumerate(messages):
+        values = [0.5 + k + i for i in range(n)]
+        if kind < 3:                                   # what the graph's nodes send
+            values += [99.0] * (kind == 2)             # one more value: another length
+            data = wire.encode_array(values, label)
+        else:
+            msg = Float64MultiArray()
+            msg.layout.dim = [MultiArrayDimension(label=label, size=max(n - 1, 0), stride=n)]
+            if kind == 4:
+                msg.layout.dim.append(MultiArrayDimension(label='b', size=1, stride=1))
+            msg.layout.data_offset = 1 if kind == 3 else 0
+            msg.data = values
+            data = serialize_message(msg)
+            if kind == 5:                              # the same array, big endian
+                data = big_endian_array(label, values)
+        if cut % 4 == 0:                               # a quarter of them cut short
+            cut = len(data) - 1 - cut % 12 if cut % 8 == 0 else cut   # often past the prefix
+            data = data[:cut % len(data)]
+        try:
+            expected = wire.decode_array(data)
+        except wire.WireError:
+            with pytest.raises(wire.WireError):
+                decode(data)
+            continue
+        assert decode(data) == expected
+
+
+def big_endian_array(label, values):
+    """A one-dimension Float64MultiArray in big-endian CDR."""
+    name = label.encode() + b'\x00'
+    body = struct.pack(f'>II{len(name)}s', 1, len(name), name)
+    body += b'\x00' * ((-len(body)) % 4) + struct.pack('>IIII', len(values), len(values), 0,
+                                                       len(values))
+    body += b'\x00' * ((-len(body)) % 8 if values else 0)
+    return b'\x00\x00\x00\x00' + body + struct.pack(f'>{len(values)}d', *values)
+
+
+def test_encode_array_packs_any_number_as_its_float():
+    """Ints, bools, numpy scalars: the bytes of float() of each; a numeric string as before
+    (float('1.5')); anything else the TypeError of float()."""
+    import numpy as np
+    floats = [1.0, 2.0, 1.0, float(np.float32(0.1)), 0.25]
+    assert wire.encode_array([1, 2.0, True, np.float32(0.1), np.float64(0.25)], 'u') == \
+        wire.encode_array(floats, 'u')
+    assert wire.encode_array(('1.5', 2), 'u') == wire.encode_array([1.5, 2.0], 'u')
+    assert wire.encode_array(iter([1.0, 2.0]), 'u') == wire.encode_array([1.0, 2.0], 'u')
+    with pytest.raises(TypeError):
+        wire.encode_array([None], 'u')

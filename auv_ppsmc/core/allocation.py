@@ -10,6 +10,7 @@ command by the largest ``u_i / limit_i`` (the limit of u_i's sign; keeps the wre
 the default) or clips each thruster to its limits.
 """
 
+from operator import le
 import struct
 
 import numpy as np
@@ -141,6 +142,7 @@ class Allocator:
         self.upper = np.ascontiguousarray(upper, dtype=np.float64).reshape(self.n)
         self.lower = np.ascontiguousarray(lower, dtype=np.float64).reshape(self.n)
         self._limits = (self.lower.tolist(), self.upper.tolist())    # within_limits' floats
+        self._scaled = (None, None, None)
         if not (np.all(self.upper > 0) and np.all(self.lower < 0)):
             raise ValueError('thrust limits must be lower < 0 < upper for every thruster')
         self.max_thrust = float(max(np.max(self.upper), np.max(-self.lower)))
@@ -198,14 +200,21 @@ class Allocator:
                 self.saturation == 'scale', np.ascontiguousarray(self.failed, dtype=np.bool_)))
         return cached[1]
 
+    def _scaled_limits(self, k):
+        """The limits times ``k`` as float lists (cached for the last ``k``)."""
+        if self._scaled[0] != k:
+            lower, upper = self._limits
+            self._scaled = (k, [lo * k for lo in lower], [hi * k for hi in upper])
+        return self._scaled[1:]
+
     def within_limits(self, u, tolerance=1e-9):
         """Whether thrusts ``u`` (..., n) lie within every thruster's limits (relative
         ``tolerance``)."""
         k = 1 + tolerance
         if type(u) in (list, tuple) and len(u) == self.n:    # a node's command: no numpy
-            lower, upper = self._limits
+            lower, upper = self._scaled_limits(k)
             try:
-                return all(lo * k <= x <= hi * k for x, lo, hi in zip(u, lower, upper))
+                return all(map(le, lower, u)) and all(map(le, u, upper))
             except (TypeError, ValueError):                   # nested: numpy decides
                 pass
         u = np.asarray(u, float)

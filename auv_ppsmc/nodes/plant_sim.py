@@ -19,6 +19,7 @@ middleware's reception times: only the timer wakes the node). Details: docs/node
 
 from collections import deque
 import math
+from operator import mul
 import struct
 import sys
 import time
@@ -348,9 +349,10 @@ class PlantSimNode(GraphNode):
         if self._held_wrench[0] != key:
             wrench = np.zeros(6)
             if live:
-                rows = self.b_rows
-                used = [0.0 if f else x for x, f in zip(u.tolist(), failed.tolist())]
-                _PACK6(wrench, 0, *(sum(c * x for c, x in zip(row, used)) for row in rows))
+                used, off = u.tolist(), failed.tolist()
+                if any(off):
+                    used = [0.0 if f else x for x, f in zip(used, off)]
+                _PACK6(wrench, 0, *[sum(map(mul, row, used)) for row in self.b_rows])
             self._held_wrench = (key, wrench)
         return self._held_wrench[1]
 

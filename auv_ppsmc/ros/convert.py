@@ -95,11 +95,13 @@ def pose_to_eta(msg, psi_hint=None):
 # --- 6-vectors -------------------------------------------------------------------------------
 
 
+_FLOAT = {float}
+
+
 def _vec6(values):
     """Six floats of an array or sequence (ValueError otherwise)."""
-    if type(values) in (list, tuple) and len(values) == 6 and all(
-            type(v) is float for v in values):
-        return values                       # the per-message path: no numpy
+    if type(values) in (list, tuple) and len(values) == 6 and {*map(type, values)} == _FLOAT:
+        return values                       # the per-message path: no numpy, no Python loop
     if isinstance(values, np.ndarray) and values.shape == (6,):
         return values.astype(float, copy=False).tolist()
     v = np.asarray(values, dtype=float).reshape(-1)

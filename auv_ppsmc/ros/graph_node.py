@@ -9,6 +9,8 @@ and ``input.*``: ``lockstep``, ``wait_for``, ``stale_timeout_periods`` (the grac
 docs/realtime.md.
 """
 
+import math
+import struct
 import time
 
 from geometry_msgs.msg import PoseStamped
@@ -17,7 +19,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
-from auv_ppsmc.ros import wire
+from auv_ppsmc.ros import validate, wire
 from auv_ppsmc.ros.durations import DurationHistogram
 from auv_ppsmc.ros.node_util import (apply_realtime, Diagnostics, PolledSubscription,
                                      publish_unless_shut_down)
@@ -323,14 +325,13 @@ class GraphNode(Node):
         if stamped:                            # the per-message path: one frame, one unpack
             decode, numbers = wire.stamped_decoder(count), None
         elif msg_type is Float64MultiArray:
-            decode, numbers = wire.decode_array, (lambda sample: sample[1])
+            decode, numbers = wire.array_decoder(), (lambda sample: sample[1])
         elif msg_type is Float64:
             decode, numbers = wire.decode_float64, (lambda sample: (sample,))
         else:
             raise TypeError(f'GraphNode.subscribe: no decoder for {msg_type.__name__}')
 
-        def checked(data):
-            diag.increment(received)
+        def general(data):
             try:
                 sample = decode(data)
             except wire.WireError:
@@ -342,12 +343,54 @@ class GraphNode(Node):
                 drop(key, why)
                 return
             callback(sample)
+
+        if stamped:
+            checked = self._stamped_path(key, received, decode.layout, pose, callback, general)
+        else:
+            def checked(data):
+                diag.increment(received)
+                general(data)
         if poll:
             subscription = PolledSubscription(self, msg_type, name(key), qos or data_qos())
             self._polled.append((subscription, checked))
             return self.readiness.watch_reader(key, subscription)
         return self.readiness.watch_reader(key, self.create_subscription(
             msg_type, name(key), checked, qos or data_qos(), raw=True))
+
+    def _stamped_path(self, key, received, layout, pose, callback, general):
+        """A stamped subscription's per-message function: the message that fits the decoder's
+        ``layout`` (little endian, the last frame) and passes every check is decoded and
+        checked here in one function (the validator's checks on the fields, in its order);
+        any other goes to ``general`` (decode, :meth:`InputValidator.check_sample`), which
+        decides as it always did. Equal message for message (test/ros/test_graph_node.py)."""
+        increment, validator, now_ns = self.diag.increment, self.validator, self.now_ns
+        last_stamp, isfinite, quaternion_problem = (validator.last_stamp, math.isfinite,
+                                                    validate.quaternion_problem)
+        new, sample, ns = tuple.__new__, wire.Sample, 1_000_000_000   # Sample without its lambda
+
+        def checked(data):
+            increment(received)
+            fmt = layout[0]
+            if fmt is not None and data[:2] == b'\x00\x01':
+                try:
+                    fields = fmt.unpack_from(data)
+                except struct.error:
+                    fields = None
+                if fields is not None and fields[3] == layout[1] and fields[2] == len(fields[3]):
+                    sec, nanosec, values = fields[0], fields[1], fields[4:]
+                    if (isfinite(sum(values)) and max(map(abs, values)) <= validator.max_abs
+                            and (not pose or quaternion_problem(
+                                *values[3:7], validator.tolerance, validator.sin_limit) is None)
+                            and sec >= 0 and nanosec < ns):
+                        stamp, last = sec * ns + nanosec, last_stamp.get(key)
+                        future = validator.max_future_ns
+                        if (last is None or stamp > last) and not (
+                                future > 0 and 0 < now_ns() < stamp - future):
+                            last_stamp[key] = stamp
+                            callback(new(sample, (stamp, sec, nanosec, layout[2], values)))
+                            return
+            general(data)
+        return checked
 
     def poll_inputs(self):
         """Handle every message waiting in the ``poll`` subscriptions, as their callbacks

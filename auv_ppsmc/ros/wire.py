@@ -106,7 +106,12 @@ def decode_stamped(data, n):
 def stamped_decoder(n):
     """A function equal to ``decode_stamped(data, n)`` (the same Sample, the same WireError)
     that keeps the layout of the last frame it met: a little-endian message with the same
-    frame as the one before is read in one ``unpack_from`` (a subscription's per-message path)."""
+    frame as the one before is read in one ``unpack_from`` (a subscription's per-message path).
+
+    Its attribute ``layout`` is that layout, ``[struct, frame bytes with its NUL, frame]``
+    (``[None, None, None]`` before the first little-endian message): the fields of a message
+    it fits are ``struct.unpack_from(data)`` = (sec, nanosec, frame length, frame bytes,
+    values...), its frame length and bytes to be compared with the layout's."""
     last = [None, None, None]             # struct, frame bytes with its NUL, frame str
 
     def decode(data):
@@ -125,6 +130,7 @@ def stamped_decoder(n):
             body = 12 + len(raw)
             last[:] = struct.Struct(f'<4xiII{len(raw)}s{_pad(body, 8)}x{n}d'), raw, sample.frame
         return sample
+    decode.layout = last
     return decode
 
 
@@ -151,8 +157,14 @@ def _array_prefix(label, size):
 
 def encode_array(values, label):
     """Float64MultiArray bytes of a 1-D vector with one dimension labelled ``label``."""
-    values = [float(v) for v in values]
-    return _array_prefix(label, len(values)) + struct.pack(f'<{len(values)}d', *values)
+    if type(values) not in (list, tuple):
+        values = list(values)
+    try:                                  # numbers: packed as float() of each, without a loop
+        data = _doubles('<', len(values)).pack(*values)
+    except struct.error:
+        values = [float(v) for v in values]           # float('1.5'), or its TypeError
+        data = _doubles('<', len(values)).pack(*values)
+    return _array_prefix(label, len(values)) + data
 
 
 def decode_array(data):
@@ -185,6 +197,26 @@ def decode_array(data):
         raise WireError(f'malformed Float64MultiArray ({exc})') from None
     end = count if size is None else data_offset + size
     return label, values[data_offset:end]
+
+
+def array_decoder():
+    """A function equal to :func:`decode_array` (the same result, the same WireError) that
+    keeps the bytes before the data of the last little-endian array it met: an array with the
+    same prefix (label, size, stride, data offset 0, count: what :func:`encode_array` writes)
+    and length is read in one ``unpack_from`` (a subscription's per-message path)."""
+    last = [None, None, 0, '']             # prefix bytes, struct of the data, length, label
+
+    def decode(data):
+        prefix, fmt, length, label = last
+        if prefix is not None and len(data) == length and data[:len(prefix)] == prefix:
+            return label, fmt.unpack_from(data, len(prefix))
+        label, values = result = decode_array(data)
+        if data[:2] == b'\x00\x01':
+            head = _array_prefix(label, len(values))
+            if len(data) == len(head) + 8 * len(values) and data[:len(head)] == head:
+                last[:] = head, _doubles('<', len(values)), len(data), label
+        return result
+    return decode
 
 
 def encode_float64(value):

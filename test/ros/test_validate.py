@@ -2,15 +2,18 @@
 and in a node: a bad message is dropped, counted by reason and named in a WARN status."""
 
 import math
+import random
+import struct
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray
 
 from auv_ppsmc.config import load_settings
+from auv_ppsmc.core.frames import quaternion_of_angles
 from auv_ppsmc.ros import validate, wire
 from auv_ppsmc.ros.convert import eta_to_pose, vec6_to_twist, vec6_to_wrench
 from auv_ppsmc.ros.validate import InputValidator
@@ -168,3 +171,103 @@ def test_node_drops_and_names_each_kind(ros_context):
         executor.shutdown()
         node.destroy_node()
         probe.destroy_node()
+
+
+def _stream(rng, count):
+    """``count`` stamped messages as a subscription may get them, drawn with ``rng``: mostly
+    good ones with the frame before, and now and then a bad number, a non-unit quaternion or a
+    pitch near 90 deg, a repeated, older or future stamp, another frame, big endian, cut short.
+    Yields (is_pose, CDR bytes)."""
+    stamp, frame = NOW - S // 2, 'map_ned'
+    for _ in range(count):
+        is_pose = rng.random() < 0.5
+        values = [rng.uniform(-1.5, 1.5) for _ in range(3)] + list(quaternion_of_angles(
+            rng.uniform(-1.4, 1.4), rng.uniform(-1.4, 1.4), rng.uniform(-3.0, 3.0)))
+        bad = rng.random()
+        if bad < 0.04:
+            values[rng.randrange(7)] = rng.choice([math.nan, math.inf, -math.inf])
+        elif bad < 0.08:
+            values[rng.randrange(7)] = rng.choice([2.5, -3e6, 1e300])
+        elif bad < 0.11:
+            values[3 + rng.randrange(4)] *= 1.01
+        elif bad < 0.13:
+            values[3:] = quaternion_of_angles(0.1, math.pi / 2 - 0.01, 0.2)
+        step = rng.random()
+        stamp += (0 if step < 0.06 else -S // 100 if step < 0.1 else
+                  80 * S if step < 0.12 else S // 100)
+        if rng.random() < 0.05:
+            frame = rng.choice(['map_ned', 'map_enu', 'base_link_frd', '', 'm'])
+        sec, nanosec = divmod(stamp, S)
+        if rng.random() < 0.03:
+            sec, nanosec = rng.choice([(-1, 0), (sec, S + 5)])
+        n = 7 if is_pose else 6
+        if rng.random() < 0.05:
+            body = struct.pack(f'>iII{len(frame) + 1}s', sec, nanosec, len(frame) + 1,
+                               frame.encode() + b'\x00')
+            data = b'\x00\x00\x00\x00' + body + b'\x00' * ((-len(body)) % 8) + struct.pack(
+                f'>{n}d', *values[:n])
+        else:
+            msg = _message(is_pose, values, sec, nanosec)
+            msg.header.frame_id = frame
+            data = serialize_message(msg)
+        if rng.random() < 0.04:
+            data = data[:rng.randrange(len(data))]
+        if stamp > NOW + 40 * S:
+            stamp = NOW - S // 2 + rng.randrange(S)     # back to stamps in the past
+        yield is_pose, data
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.integers(0, 2 ** 32 - 1), st.sampled_from([1e6, 2.0]))
+def test_a_subscription_passes_and_drops_what_decode_and_check_sample_do(
+        stream_node, seed, max_abs):
+    """A GraphNode's stamped subscription (its one-function path for the common message)
+    hands the callback exactly the samples, and drops exactly the messages for the same
+    reasons, as decoding each with wire.decode_stamped and checking it with check_sample,
+    over a stream of 300 whose frames, byte order, numbers and stamps change."""
+    node, seen = stream_node
+    overrides = [f'input.max_abs={max_abs}']
+    node.validator.configure(load_settings([], overrides))
+    node.validator.last_stamp.clear()
+    oracle = InputValidator(load_settings([], overrides))
+    outcomes = set()
+    for is_pose, data in _stream(random.Random(seed), 300):
+        key, n = ('pose', 7) if is_pose else ('twist', 6)
+        try:
+            sample = wire.decode_stamped(data, n)
+            expected = oracle.check_sample(key, sample, NOW, is_pose) or sample
+        except wire.WireError:
+            expected = validate.MALFORMED
+        seen.clear()
+        node.callbacks[key](data)
+        assert seen == [expected]
+        outcomes.add(expected if isinstance(expected, str) else 'passed')
+    assert node.validator.last_stamp == oracle.last_stamp
+    assert len(outcomes) >= 8                       # the stream met most of the cases
+
+
+@pytest.fixture
+def stream_node(ros_context):
+    """A GraphNode with a pose and a twist subscription whose callbacks and drops land in a
+    list, its clock fixed at NOW."""
+    from auv_ppsmc.ros.graph_node import GraphNode
+    seen = []
+
+    class StreamNode(GraphNode):
+        def __init__(self, **kwargs):
+            super().__init__('stream_probe', ['rate_hz'], **kwargs)
+            self.now_ns = lambda: NOW
+            for key, msg_type in (('pose', PoseStamped), ('twist', TwistStamped)):
+                self.subscribe(key, msg_type, seen.append)
+            self.callbacks = {s.topic_name.rsplit('/', 1)[-1]: s.callback
+                              for s in self.subscriptions}
+
+        def drop(self, key, why):
+            seen.append(why)
+
+    node = StreamNode(context=ros_context[0])
+    try:
+        yield node, seen
+    finally:
+        node.destroy_node()
