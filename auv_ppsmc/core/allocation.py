@@ -37,10 +37,18 @@ def allocation_matrix(positions, directions):
 def allocate_batch(tau, pinv, b_matrix, lower, upper, scale, failed):
     """Allocator.allocate for a (B, 6) batch: (u (B, n), B u (B, 6), ratio (B,)); ``lower``,
     ``upper`` (n,): each thruster's limits (lower < 0 < upper)."""
-    n = pinv.shape[0]
-    u = np.empty((tau.shape[0], n))
+    u = np.empty((tau.shape[0], pinv.shape[0]))
     achieved = np.empty(tau.shape)
     ratio = np.empty(tau.shape[0])
+    allocate_into(tau, pinv, b_matrix, lower, upper, scale, failed, u, achieved, ratio)
+    return u, achieved, ratio
+
+
+@njit
+def allocate_into(tau, pinv, b_matrix, lower, upper, scale, failed, u, achieved, ratio):
+    """:func:`allocate_batch` into given outputs ``u``, ``achieved``, ``ratio`` (no array made
+    or returned: a node's per-tick call, :meth:`Allocator.allocate_one`)."""
+    n = pinv.shape[0]
     t = np.empty(tau.shape[1])
     for b in range(tau.shape[0]):
         finite = True
@@ -70,7 +78,6 @@ def allocate_batch(tau, pinv, b_matrix, lower, upper, scale, failed):
             for k in range(n):
                 acc += b_matrix[i, k] * u[b, k]
             achieved[b, i] = acc
-    return u, achieved, ratio
 
 
 def applied_wrench(b_matrix, failed, u, achieved):
@@ -149,6 +156,7 @@ class Allocator:
         self.saturation = saturation
         self._kernel_args = None                    # ((b, pinv, failed), the kernel's arrays)
         self._one = np.zeros((1, 6))                # allocate_one's input
+        self._one_out = (np.zeros((1, self.n)), np.zeros((1, 6)), np.zeros(1))
         self.set_failed(np.zeros(self.n, bool) if failed is None else failed)
 
     @classmethod
@@ -186,7 +194,8 @@ class Allocator:
         """:meth:`allocate` for six floats, in floats (a node's per-tick path: one kernel call
         and no numpy operation, docs/realtime.md): (u list of n, achieved list of 6, ratio)."""
         _PACK6(self._one, 0, *tau)
-        u, achieved, ratio = allocate_batch(self._one, *self._kernel_arrays())
+        u, achieved, ratio = self._one_out
+        allocate_into(self._one, *self._kernel_arrays(), u, achieved, ratio)
         return u.tolist()[0], achieved.tolist()[0], ratio.tolist()[0]
 
     def _kernel_arrays(self):

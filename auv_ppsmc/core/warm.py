@@ -45,7 +45,9 @@ def compile_kernels(configurations=CONFIGURATIONS):
         frames.jacobian(eta)
         frames.jacobian_inv(eta)
         frames.jacobian_dot(eta, nu)
-        Allocator.from_settings(settings).allocate(z)
+        allocator = Allocator.from_settings(settings)
+        allocator.allocate(z)
+        allocator.allocate_one(z.tolist())                    # the allocator node's call
         observer = Aftsmdo(ObserverGains.from_settings(settings))
         observer.reset(z)
         observer.step_measured(0.01, np.zeros((5, 6)), v.model)    # the observer node's call

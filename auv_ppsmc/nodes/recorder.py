@@ -88,6 +88,7 @@ class Recorder(Node):
         self._discover = self.get_parameter('discover').value
         self._prefix = self.get_parameter('discover_prefix').value
         self._subscriptions_by_topic: Dict[str, object] = {}
+        self._publisher_counts: Dict[str, tuple] = {}   # topic: (publishers, matched) seen
         self._types: Dict[str, str] = {}
         self._unrecordable = set()
         self._errors = 0
@@ -186,7 +187,11 @@ class Recorder(Node):
             return
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subscriptions_by_topic:
-                self._resubscribe_if_incompatible(topic)
+                seen = (self.count_publishers(topic),     # the offers only when these change
+                        self._subscriptions_by_topic[topic].get_publisher_count())
+                if self._publisher_counts.get(topic) != seen:
+                    self._publisher_counts[topic] = seen
+                    self._resubscribe_if_incompatible(topic)
                 continue
             if topic in self._unrecordable:
                 continue

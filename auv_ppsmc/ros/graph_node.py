@@ -22,7 +22,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from auv_ppsmc.ros import validate, wire
 from auv_ppsmc.ros.durations import DurationHistogram
 from auv_ppsmc.ros.node_util import (apply_realtime, Diagnostics, PolledSubscription,
-                                     publish_unless_shut_down)
+                                     SHUTDOWN_RACE)
 from auv_ppsmc.ros.params import ParameterBinding, SafeParameterService
 from auv_ppsmc.ros.topics import (ANALYSIS, DATA_DEPTH, data_qos, expected_subscribers,
                                   LOCKSTEP_WRITER_DEPTH, name, TOPICS)
@@ -277,8 +277,13 @@ class GraphNode(Node):
     def send(self, key, pub, msg):
         """Publish (a message, or its CDR bytes from :mod:`auv_ppsmc.ros.convert`) and count;
         nothing once the context is shut down (:func:`node_util.publish_unless_shut_down`)."""
-        if publish_unless_shut_down(pub, msg, self.context):
-            self.diag.increment(_PUBLISHED[key])
+        try:                                 # publish_unless_shut_down, inline (per tick)
+            pub.publish(msg)
+        except SHUTDOWN_RACE:
+            if self.context.ok():
+                raise
+            return
+        self.diag.increment(_PUBLISHED[key])
 
     def analysis_due(self, key):
         """Whether this tick's message on the analysis topic ``key`` is to be published

@@ -120,6 +120,38 @@ def test_recorder_in_process_records_every_message(ros_context, graph, tmp_path)
     assert '/rosout' in topics and '/diagnostics' in topics
 
 
+@pytest.mark.timeout(60)
+def test_a_best_effort_publisher_joining_later_is_recorded(ros_context, graph, tmp_path):
+    """A reliable publisher first (the recorder asks reliable), then a best-effort one on the
+    same topic, which a reliable subscription does not match: the recorder's discovery sees it
+    and records the topic best-effort from then on, both publishers' messages."""
+    context, _ = ros_context
+    executor, talker = graph
+    recorder = Recorder(context=context,
+                        parameter_overrides=[Parameter('bag_path', value=str(tmp_path / 'b'))])
+    executor.add_node(recorder)
+    reliable = talker.create_publisher(PoseStamped, TOPIC, PUB_QOS)
+    try:
+        assert spin_until(executor, lambda: recorder.ready_for([TOPIC], True), 20)
+        assert recorder._subscriptions_by_topic[TOPIC].qos_profile.reliability == \
+            ReliabilityPolicy.RELIABLE
+        lossy = talker.create_publisher(
+            PoseStamped, TOPIC, QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        assert spin_until(executor, lambda: lossy.get_subscription_count() >= 1
+                          and reliable.get_subscription_count() >= 1, 20)
+        assert recorder._subscriptions_by_topic[TOPIC].qos_profile.reliability == \
+            ReliabilityPolicy.BEST_EFFORT
+        lossy.publish(pose(1))
+        reliable.publish(pose(2))
+        assert spin_until(executor, lambda: recorder.message_counts().get(TOPIC) == 2, 10)
+    finally:
+        recorder.close()
+        executor.remove_node(recorder)
+        recorder.destroy_node()
+    assert sorted(rosbags_topic_messages(tmp_path / 'b', TOPIC)) == sorted(
+        serialize_message(pose(i)) for i in (1, 2))
+
+
 def start_recorder(bag_dir, env, log_path, script=None):
     """The recorder in a process group of its own (as a launcher's children are in the
     launcher's group, which a terminal's Ctrl-C signals)."""
