@@ -230,6 +230,15 @@ class Recorder(Node):
                 self._take_all(topic, subscription)
 
     def _take_all(self, topic, subscription) -> None:
+        if topic != '/clock' and not self._sim_time and self._bag.has_topic(topic):
+            now, batch = time.time_ns, []           # the per-tick topics: one batch a poll
+            add = batch.append
+            for data, info in subscription.waiting():
+                received = info.get('received_timestamp') or now()
+                add((received, data, info.get('source_timestamp') or received))
+            if batch:
+                self._record_batch(topic, batch)
+            return
         for data, info in subscription.waiting():
             received = info.get('received_timestamp') or time.time_ns()
             if topic == '/clock':
@@ -274,6 +283,18 @@ class Recorder(Node):
             self._errors += 1
             if self._errors == 1:
                 self.get_logger().error(f'cannot record {topic}: {err}')
+
+    def _record_batch(self, topic: str, batch) -> None:
+        """:meth:`_record` of each (log time, data, publish time) of ``batch``, in one write;
+        after an error, the rest one by one (each error counted, as :meth:`_record` does)."""
+        try:
+            self._bag.write_batch(topic, batch)
+        except (BagError, MessageDefinitionError, OSError) as err:
+            self._errors += 1
+            if self._errors == 1:
+                self.get_logger().error(f'cannot record {topic}: {err}')
+            for log_time, data, publish_time in batch[getattr(err, 'written', 0) + 1:]:
+                self._record(topic, data, log_time, publish_time)
 
     def message_counts(self) -> Dict[str, int]:
         """Messages written so far, by topic."""

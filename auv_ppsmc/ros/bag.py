@@ -73,6 +73,7 @@ MESSAGE_ENCODING = 'cdr'
 LIBRARY = 'auv_ppsmc.ros.bag (mcap-python)'
 DEFAULT_CHUNK_SIZE = 256 * 1024
 DEFAULT_FLUSH_PERIOD = 0.1
+_INT, _BYTES = {int}, {bytes}                   # write_batch's fast path takes these
 _MAGIC = b'\x89MCAP0\r\n'
 _DELIMITER = '=' * 80 + '\n'
 _PRIMITIVES = frozenset((
@@ -537,6 +538,61 @@ class BagWriter:
         if (log_time_ns - last_log >= self._flush_period_ns        # flush_if_due, inline
                 or time.monotonic() - self._last_flush_wall >= self._flush_period):
             self.flush()
+
+    def write_batch(self, topic: str, messages) -> None:
+        """:meth:`write` of each ``(log_time_ns, cdr_bytes, publish_time_ns)`` of ``messages``
+        (ints, bytes, ints) in order: the same file, byte for byte, flushed after the message
+        where :meth:`write` would flush (the wall-clock period judged once per run between
+        flushes), with the per-message work done once per run (the recorder's poll of one
+        topic). Anything else (another type, a negative time) is written by :meth:`write`, one
+        message at a time. On an error, the exception's ``written`` says how many were."""
+        if self._closed or self._closing:
+            self._check_open()
+        entry = self._topics.get(topic)
+        if entry is None:
+            raise BagError(f'{self.path}: topic {topic} was not added before writing')
+        if not messages:
+            return
+        logs, datas, publishes = zip(*messages)
+        if ({*map(type, logs)} != _INT or {*map(type, datas)} != _BYTES
+                or {*map(type, publishes)} != _INT or min(logs) < 0):
+            for done, (log, cdr, publish) in enumerate(messages):
+                try:
+                    self.write(topic, cdr, log, publish)
+                except Exception as exc:
+                    exc.written = done
+                    raise
+            return
+        info, channel, written, n = entry.info, entry.channel_id, 0, len(logs)
+        try:
+            while written < n:
+                last_log = self._last_flush_log
+                if last_log is None:
+                    self._last_flush_log = last_log = logs[written]
+                due = last_log + self._flush_period_ns
+                if time.monotonic() - self._last_flush_wall >= self._flush_period:
+                    end = written + 1                     # due now: after this message
+                elif max(logs[written:]) < due:
+                    end = None                            # not due within the batch
+                else:
+                    end = next(k + 1 for k in range(written, n) if logs[k] >= due)
+                stop = n if end is None else end
+                run = logs[written:stop]
+                self._writer.add_messages(channel, run, datas[written:stop],
+                                          publishes[written:stop], info.message_count)
+                info.message_count += len(run)
+                self._pending += len(run)
+                first, last = min(run), max(run)
+                if self._start_ns is None or first < self._start_ns:
+                    self._start_ns = first
+                if last > self._end_ns:
+                    self._end_ns = last
+                written = stop
+                if end is not None:
+                    self.flush()
+        except Exception as exc:
+            exc.written = written
+            raise
 
     # -- durability
 

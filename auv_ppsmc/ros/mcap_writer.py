@@ -10,6 +10,8 @@ version of the library does not have it, it uses the library's own ``add_message
 (:data:`FAST`). ``test/ros/test_bag.py`` holds both equal byte for byte.
 """
 
+from itertools import accumulate, chain, repeat
+from operator import add
 import struct
 
 from mcap.opcode import Opcode
@@ -28,7 +30,7 @@ class _MessageIndex(MessageIndex):
     """A chunk's index of one channel, written in one pack (the library's: two per entry)."""
 
     def write(self, stream):
-        flat = [x for record in self.records for x in record]
+        flat = list(chain.from_iterable(self.records))
         stream.write(_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 6 + 8 * len(flat), self.channel_id,
                                       8 * len(flat)))
         stream.write(struct.pack(f'<{len(flat)}Q', *flat))
@@ -73,6 +75,49 @@ class FastWriter(Writer):
         buffer.write(data)
         if buffer.tell() > self._Writer__chunk_size:     # Writer.__maybe_finalize_chunk
             self._Writer__finalize_chunk()
+
+    def add_messages(self, channel_id, logs, datas, publishes, sequence=0):
+        """:meth:`add_message` of each log time, data bytes and publish time of the sequences
+        ``logs``, ``datas``, ``publishes`` in order, their sequence numbers counting from
+        ``sequence``: the same stream, byte for byte. A batch that fits in the open chunk is
+        one write (the recorder's poll of one topic); one that would roll the chunk over goes
+        message by message."""
+        n = len(logs)
+        chunk = getattr(self, '_Writer__chunk_builder', None)
+        buffer = chunk.record_writer._buffer if getattr(self, '_fast', False) else None
+        lengths = list(map(len, datas))
+        if buffer is None or (buffer.tell() + n * _MESSAGE_HEAD.size + sum(lengths)
+                              > self._Writer__chunk_size):
+            for log_time, data, publish_time in zip(logs, datas, publishes):
+                self.add_message(channel_id, log_time, data, publish_time, sequence)
+                sequence += 1
+            return
+        if not n:
+            return
+        first, last = min(logs), max(logs)
+        stats = self._Writer__statistics                  # Writer.add_message's bookkeeping
+        if stats.message_count == 0 or first < stats.message_start_time:
+            stats.message_start_time = first
+        if last > stats.message_end_time:
+            stats.message_end_time = last
+        stats.channel_message_counts[channel_id] += n
+        stats.message_count += n
+        if chunk.num_messages == 0 or first < chunk.message_start_time:   # ChunkBuilder's
+            chunk.message_start_time = first
+        if last > chunk.message_end_time:
+            chunk.message_end_time = last
+        chunk.num_messages += n
+        index = chunk.message_indices.get(channel_id)
+        if index is None:
+            index = chunk.message_indices[channel_id] = _MessageIndex(channel_id, [])
+        sizes = list(map(add, repeat(_MESSAGE_HEAD.size), lengths))
+        index.records.extend(zip(logs, accumulate(sizes[:-1], initial=buffer.tell())))
+        parts = [b''] * (2 * n)
+        parts[0::2] = map(_MESSAGE_HEAD.pack, repeat(Opcode.MESSAGE, n),
+                          map(add, repeat(_HEAD_FIELDS), lengths), repeat(channel_id),
+                          range(sequence, sequence + n), logs, publishes)
+        parts[1::2] = datas
+        buffer.write(b''.join(parts))
 
 
 #: Whether this version of the library has the private state :class:`FastWriter` keeps.

@@ -1,5 +1,6 @@
 """BagWriter / BagReader / recover against rosbags, mcap_ros2 and rclpy (no ROS graph)."""
 
+import functools
 import importlib
 import io
 import shutil
@@ -505,3 +506,111 @@ def test_fast_writer_writes_the_library_writers_bytes(messages, chunk_size, comp
         writer.finish()
         files.append(stream.getvalue())
     assert files[0] == files[1]
+
+
+@settings(max_examples=60, deadline=None)
+@given(batches=st.lists(st.tuples(st.integers(0, 2), st.lists(st.tuples(
+    _LOG_TIMES, st.binary(max_size=200)), max_size=12)), max_size=12),
+       chunk_size=st.sampled_from([64, 1000, 1 << 20]),
+       flush_at=st.sets(st.integers(0, 11), max_size=4))
+def test_add_messages_writes_what_add_message_writes(batches, chunk_size, flush_at):
+    """FastWriter.add_messages (one channel's batch, sequences counted on) gives the bytes of
+    add_message of each, whether the batch fits in the open chunk or rolls it over."""
+    files = []
+    for batched in (False, True):
+        stream = io.BytesIO()
+        writer = mcap_writer.FastWriter(stream, chunk_size=chunk_size,
+                                        compression=CompressionType.ZSTD)
+        writer.start(profile='ros2', library='test')
+        schema = writer.register_schema(name='std_msgs/msg/String', encoding='ros2msg',
+                                        data=b'string data')
+        channels = [writer.register_channel(topic=f'/t{i}', message_encoding='cdr',
+                                            schema_id=schema) for i in range(3)]
+        sequence = [0, 0, 0]
+        for k, (channel, batch) in enumerate(batches):
+            logs = [log for log, _ in batch]
+            datas = [data for _, data in batch]
+            publishes = [log // 3 for log in logs]
+            if batched:
+                writer.add_messages(channels[channel], logs, datas, publishes, sequence[channel])
+            else:
+                for i, log in enumerate(logs):
+                    writer.add_message(channels[channel], log, datas[i], publishes[i],
+                                       sequence[channel] + i)
+            sequence[channel] += len(batch)
+            if k in flush_at:
+                writer.flush()
+        writer.finish()
+        files.append(stream.getvalue())
+    assert files[0] == files[1]
+
+
+@settings(max_examples=40, deadline=None)
+@given(polls=st.lists(st.lists(st.tuples(st.sampled_from(list(TYPES)), st.integers(1, 6)),
+                               max_size=5), min_size=1, max_size=6),
+       flush_period=st.sampled_from([0.0, 0.025, 0.1, 10.0]), wall_due=st.booleans())
+def test_write_batch_writes_the_bag_write_writes(tmp_path_factory, polls, flush_period,
+                                                 wall_due):
+    """BagWriter.write_batch of each topic's messages of a poll gives the MCAP file and the
+    metadata.yaml that write of each message gives: flushes by log time after the same
+    message, a wall-clock flush due at a batch's start after its first message (the clock held
+    still, so that both paths see the same time)."""
+    from auv_ppsmc.ros import bag as bag_module
+    clock = [1000.0]
+    results = []
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(bag_module.time, 'monotonic', lambda: clock[0])
+        for batched in (False, True):
+            results.append(_write_polls(tmp_path_factory, polls, flush_period, wall_due,
+                                        clock, batched))
+    assert results[0] == results[1]
+
+
+@functools.lru_cache(maxsize=None)
+def _cdr(topic, i):
+    """serialize_message of make_message, once (rclpy leaves the padding bytes as it finds
+    them: two calls can differ there)."""
+    return serialize_message(make_message(topic, i))
+
+
+def _write_polls(tmp_path_factory, polls, flush_period, wall_due, clock, batched):
+    """(file after the last write, its metadata.yaml, flushes, file closed) of the polls."""
+    clock[0] = 1000.0
+    bag_dir = tmp_path_factory.mktemp('batch' if batched else 'single') / 'bag'
+    writer = BagWriter(bag_dir, flush_period=flush_period)
+    for topic, type_name in TYPES.items():
+        writer.add_topic(topic, type_name)
+    i = 0
+    for poll in polls:
+        if wall_due:
+            clock[0] += 2 * flush_period + 0.001
+        for topic, count in poll:
+            batch = []
+            for _ in range(count):
+                i += 1
+                batch.append((T0 + i * PERIOD // 4 + (i % 3) * PERIOD // 2, _cdr(topic, i),
+                              T0 + i))            # log times now and then going back
+            if batched:
+                writer.write_batch(topic, batch)
+            else:
+                for log, data, publish in batch:
+                    writer.write(topic, data, log, publish)
+    result = ((bag_dir / writer.file_name).read_bytes(),
+              (bag_dir / 'metadata.yaml').read_text(), writer.flushed_count)
+    writer.close()
+    return result + ((bag_dir / writer.file_name).read_bytes(),)
+
+
+def test_write_batch_takes_what_write_takes_and_fails_where_it_fails(tmp_path):
+    """Another type (a bytearray, a float time) is written as write() writes it; a negative log
+    time raises write()'s BagError after the messages before it, its ``written`` counting them."""
+    with BagWriter(tmp_path / 'b') as writer:
+        writer.add_topic('/auv/pose', TYPES['/auv/pose'])
+        data = serialize_message(make_message('/auv/pose', 1))
+        writer.write_batch('/auv/pose', [(T0, bytearray(data), T0), (T0 + 5.0, data, T0)])
+        with pytest.raises(BagError, match='negative log time') as caught:
+            writer.write_batch('/auv/pose', [(T0 + 10, data, T0), (-1, data, T0)])
+        assert caught.value.written == 1
+        with pytest.raises(BagError, match='not added'):
+            writer.write_batch('/auv/other', [(T0, data, T0)])
+    assert BagReader(tmp_path / 'b').topics['/auv/pose'].message_count == 3
