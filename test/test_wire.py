@@ -299,3 +299,25 @@ def test_encode_array_packs_any_number_as_its_float():
     assert wire.encode_array(iter([1.0, 2.0]), 'u') == wire.encode_array([1.0, 2.0], 'u')
     with pytest.raises(TypeError):
         wire.encode_array([None], 'u')
+
+
+STATUS = st.tuples(st.integers(0, 3), TEXT, TEXT, TEXT, st.lists(st.tuples(TEXT, TEXT),
+                                                                 max_size=6))
+
+
+@given(sec=st.integers(0, 2 ** 31 - 1), nanosec=NANOSEC, frame=TEXT,
+       statuses=st.lists(STATUS, max_size=3))
+def test_diagnostics_bytes_are_the_message(sec, nanosec, frame, statuses):
+    """encode_diagnostics gives the bytes of the DiagnosticArray of the same fields: as long as
+    serialize_message's, deserialized to that message."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    msg = DiagnosticArray()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    msg.header.frame_id = frame
+    msg.status = [DiagnosticStatus(level=bytes([level]), name=name, message=message,
+                                   hardware_id=hardware,
+                                   values=[KeyValue(key=k, value=v) for k, v in values])
+                  for level, name, message, hardware, values in statuses]
+    ours = wire.encode_diagnostics(sec * 10 ** 9 + nanosec, frame, statuses)
+    assert len(ours) == len(serialize_message(msg))
+    assert deserialize_message(ours, DiagnosticArray) == msg

@@ -31,6 +31,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.type_support import check_is_valid_msg_type
 
+from auv_ppsmc.ros import wire
+
 #: Environment variable choosing the executor of :func:`run`: 'events' (default) or 'single'.
 EXECUTOR_ENV = 'AUV_PPSMC_EXECUTOR'
 EXECUTORS = ('events', 'single')
@@ -409,9 +411,11 @@ class Diagnostics:
             return False
         if self.before_publish is not None:
             self.before_publish()
-        msg = DiagnosticArray()
-        msg.header.stamp = self._node.get_clock().now().to_msg()
-        msg.status = [self.status()]
+        level = self._level[0] if isinstance(self._level, bytes) else int(self._level)
+        msg = wire.encode_diagnostics(   # CDR bytes: no message objects (~10x dearer)
+            self._node.get_clock().now().nanoseconds, '', [(
+                level, self._node.get_name(), self._message, self._hardware_id,
+                list(self._values.items()))])
         if not publish_unless_shut_down(self._publisher, msg, self._node.context):
             return False
         self._last_publish_ns = now

@@ -15,7 +15,8 @@ Types (the topic contract's per-tick types):
   :func:`encode_vector6` / :func:`decode_stamped` with 6 values;
 * ``Float64MultiArray`` with one dimension: :func:`encode_array` / :func:`decode_array`;
 * ``Float64``, ``rosgraph_msgs/Clock``, ``UInt64``: :func:`encode_float64`,
-  :func:`encode_clock`, :func:`encode_uint64` and their decoders.
+  :func:`encode_clock`, :func:`encode_uint64` and their decoders;
+* ``diagnostic_msgs/DiagnosticArray``: :func:`encode_diagnostics` (each node's status, 1 Hz).
 
 A :class:`Sample` is what a decoder returns for a stamped message: ``stamp_ns``, ``sec``,
 ``nanosec``, ``frame`` and ``values`` (a tuple of floats). Bytes that are not a well-formed
@@ -217,6 +218,32 @@ def array_decoder():
                 last[:] = head, _doubles('<', len(values)), len(data), label
         return result
     return decode
+
+
+def encode_diagnostics(stamp_ns, frame, statuses):
+    """diagnostic_msgs/DiagnosticArray bytes: a header (``stamp_ns``, ``frame``) and
+    ``statuses``, each (level 0-255, name, message, hardware_id, [(key, value), ...])."""
+    out = bytearray(_LE)
+
+    def text(value):
+        raw = str(value).encode('utf-8') + b'\x00'
+        out.extend(b'\x00' * _pad(len(out) - 4, 4))
+        out.extend(struct.pack('<I', len(raw)))
+        out.extend(raw)
+
+    out.extend(struct.pack('<iI', *_stamp_parts(stamp_ns)))
+    text(frame)
+    out.extend(b'\x00' * _pad(len(out) - 4, 4) + struct.pack('<I', len(statuses)))
+    for level, name, message, hardware_id, values in statuses:
+        out.append(level)
+        text(name)
+        text(message)
+        text(hardware_id)
+        out.extend(b'\x00' * _pad(len(out) - 4, 4) + struct.pack('<I', len(values)))
+        for key, value in values:
+            text(key)
+            text(value)
+    return bytes(out)
 
 
 def encode_float64(value):
