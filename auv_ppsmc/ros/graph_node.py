@@ -367,14 +367,14 @@ class GraphNode(Node):
         ``layout`` (little endian, the last frame) and passes every check is decoded and
         checked here in one function (the validator's checks on the fields, in its order);
         any other goes to ``general`` (decode, :meth:`InputValidator.check_sample`), which
-        decides as it always did. Equal message for message (test/ros/test_graph_node.py)."""
-        increment, validator, now_ns = self.diag.increment, self.validator, self.now_ns
+        decides as it always did. Equal message for message (test/ros/test_validate.py)."""
+        counts, validator, now_ns = self.diag.counts, self.validator, self.now_ns
         last_stamp, isfinite, quaternion_problem = (validator.last_stamp, math.isfinite,
                                                     validate.quaternion_problem)
         new, sample, ns = tuple.__new__, wire.Sample, 1_000_000_000   # Sample without its lambda
 
         def checked(data):
-            increment(received)
+            counts[received] = counts.get(received, 0) + 1
             fmt = layout[0]
             if fmt is not None and data[:2] == b'\x00\x01':
                 try:
@@ -403,9 +403,10 @@ class GraphNode(Node):
         :attr:`received_ns` is the time (system clock, ns) the middleware received its
         message (None outside them, or where the middleware gives none)."""
         for subscription, checked in self._polled:
-            for data, info in subscription.waiting():
-                self.received_ns = info.get('received_timestamp') or None
-                checked(data)
+            take, msg_class = subscription.handle.take_message, subscription.msg_class
+            while (taken := take(msg_class, True)) is not None:    # PolledSubscription.waiting
+                self.received_ns = taken[1].get('received_timestamp') or None
+                checked(taken[0])
         self.received_ns = None
 
     def destroy_node(self):

@@ -360,6 +360,9 @@ class Diagnostics:
         self._level = self.OK
         self._message = 'starting'
         self._values = {}
+        #: The key-values themselves: a per-message path counts ``counts[k] = counts.get(k, 0)
+        #: + 1`` without a call (:meth:`increment` is the same).
+        self.counts = self._values
         self._last_publish_ns = None
         self._timer = None
         #: Called (no arguments) right before each publication, to refresh computed values.
