@@ -9,11 +9,18 @@ paced (one tick every 10 ms, as live: the caches go cold between ticks), and wit
 the top functions of a cProfile of the paced ticks. Publishing has no subscriber here, so what
 the middleware adds per message is not in it (``bench/noop_chain.py`` measures that floor).
 
+``--bytecodes``: instead, the Python bytecodes executed and Python calls made per tick
+(``sys.settrace`` opcode events over every third of 600 ticks paced at 100 Hz and stamped on
+its grid; a count, not a time, so that it does not drift with this VM's speed), per
+node and per function, and the recorder's per poll of 100 messages (ten topics of ten, its
+subscriptions fed in-process). The harness's own ``one_tick`` is counted too (~150-200 per tick).
+
 Usage::
 
     python bench/bench_node_ticks.py [--ticks 1000] [--nodes controller,observer]
         [--config vehicle --config sensors_typical] [--profile 15]
         [--json bench/results/node_ticks.json]
+    python bench/bench_node_ticks.py --bytecodes [--nodes ...,recorder]
 
 ``--config`` (repeatable, default ``default``): the parameter files the nodes get (as
 ``--params-file``) and the offline run uses; with the estimator on, the controller takes the
@@ -138,6 +145,98 @@ def measure(node_name, d, ticks, profile, paths=()):
         rclpy.shutdown(context=context)
 
 
+class OpcodeCounter:
+    """Bytecodes and calls per (file:line, function) while :meth:`run` runs a function."""
+
+    def __init__(self):
+        self.ops, self.calls = {}, {}
+
+    def _trace(self, frame, event, arg):
+        code = frame.f_code
+        key = (f'{Path(code.co_filename).name}:{code.co_firstlineno}', code.co_name)
+        if event == 'call':
+            self.calls[key] = self.calls.get(key, 0) + 1
+            frame.f_trace_opcodes = True
+        elif event == 'opcode':
+            self.ops[key] = self.ops.get(key, 0) + 1
+        return self._trace
+
+    def run(self, function, *args):
+        sys.settrace(self._trace)
+        try:
+            function(*args)
+        finally:
+            sys.settrace(None)
+
+    def summary(self, n, top=12):
+        rows = sorted(self.ops.items(), key=lambda kv: -kv[1])[:top]
+        return {'bytecodes': sum(self.ops.values()) / n, 'calls': sum(self.calls.values()) / n,
+                'top': [{'where': f'{k[0]}:{k[1]}', 'bytecodes': v / n,
+                         'calls': self.calls.get(k, 0) / n} for k, v in rows]}
+
+
+def count_node(node_name, d, paths, n=200):
+    """Bytecodes and calls per tick of one node (after 60 warm-up ticks)."""
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['--ros-args'] + [
+        a for path in paths for a in ('--params-file', path)])
+    try:
+        node, callbacks = make(node_name, context)
+        estimated = node.get_parameter_or('estimator.enabled', None).value
+        state = ('state_pose', 'state_twist') if estimated else ('pose', 'twist')
+        if node_name == 'plant_sim':
+            node.begin()
+        counter = OpcodeCounter()
+        start, next_tick = time.time_ns(), time.monotonic()
+        for k in range(60 + 3 * n):  # paced, stamped on the 100 Hz grid; every 3rd counted
+            next_tick += 0.01        # (a traced tick takes about a period: the others catch up)
+            time.sleep(max(0.0, next_tick - time.monotonic()))
+            data = inputs(d, k, start + k * 10_000_000)
+            if k < 60 or k % 3:
+                one_tick(node_name, node, callbacks, data, state)
+            else:
+                counter.run(one_tick, node_name, node, callbacks, data, state)
+        node.destroy_node()
+        return counter.summary(n)
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def count_recorder(d, n=20):
+    """Bytecodes and calls per poll of the recorder: ten topics of ten messages each."""
+    import os
+    import tempfile
+    from auv_ppsmc.nodes.recorder import Recorder
+    os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)
+    topics = [f'/auv/t{i}:geometry_msgs/msg/WrenchStamped' for i in range(10)]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = Recorder(message_info=False, context=context, parameter_overrides=[
+            Parameter('bag_path', value=os.path.join(tempfile.mkdtemp(), 'bag')),
+            Parameter('topics', value=topics), Parameter('discover', value=False)])
+        data = vec6_bytes(d['tau'][0], time.time_ns())
+
+        def waiting():
+            now = time.time_ns()
+            for k in range(10):
+                yield data, {'received_timestamp': now + k, 'source_timestamp': now + k}
+        for subscription in node._subscriptions_by_topic.values():
+            subscription.waiting = waiting
+        for _ in range(5):
+            node._record_waiting()
+            time.sleep(0.1)
+        counter = OpcodeCounter()
+        for _ in range(n):
+            time.sleep(0.1)
+            counter.run(node._record_waiting)
+        node.close()
+        node.destroy_node()
+        return counter.summary(n)
+    finally:
+        rclpy.shutdown(context=context)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--ticks', type=int, default=1000)
@@ -146,11 +245,25 @@ def main():
                         help='print the N functions of most own time (paced ticks, cProfile)')
     parser.add_argument('--config', action='append', metavar='YAML',
                         help='parameter file (repeatable; a bare name: the packaged one)')
+    parser.add_argument('--bytecodes', action='store_true',
+                        help='count bytecodes and calls per tick (per poll for the recorder)')
     parser.add_argument('--json')
     args = parser.parse_args()
     paths = [config.resolve_config(c) for c in args.config or ['default']]
     d = scenario(paths)
     results = {}
+    if args.bytecodes:
+        for node_name in args.nodes.split(','):
+            r = results[node_name] = (count_recorder(d) if node_name == 'recorder'
+                                      else count_node(node_name, d, paths))
+            unit = 'poll of 100 messages' if node_name == 'recorder' else 'tick'
+            print(f'{node_name}: {r["bytecodes"]:.0f} bytecodes and {r["calls"]:.0f} Python '
+                  f'calls per {unit}', flush=True)
+            for row in r['top']:
+                print(f'    {row["bytecodes"]:8.1f} {row["calls"]:6.1f}  {row["where"]}')
+        if args.json:
+            Path(args.json).write_text(json.dumps(results, indent=2) + '\n')
+        return
     for node_name in args.nodes.split(','):
         r = measure(node_name, d, args.ticks, args.profile, paths)
         results[node_name] = r
