@@ -29,6 +29,7 @@ observer's ``/auv/state_estimate/*`` instead of the measured state.
 
 import argparse
 import cProfile
+from contextlib import contextmanager
 import io
 import json
 from pathlib import Path
@@ -103,7 +104,10 @@ def one_tick(node_name, node, callbacks, data, state=('pose', 'twist')):
         callbacks[name(key)](data[name(key)])
 
 
-def measure(node_name, d, ticks, profile, paths=()):
+@contextmanager
+def started(node_name, paths):
+    """(node, its callbacks, its state keys) on a context of its own, with ``paths`` as its
+    parameter files; plant_sim begun."""
     context = rclpy.Context()
     rclpy.init(context=context, args=['--ros-args'] + [
         a for path in paths for a in ('--params-file', path)])
@@ -113,7 +117,14 @@ def measure(node_name, d, ticks, profile, paths=()):
         state = ('state_pose', 'state_twist') if estimated else ('pose', 'twist')
         if node_name == 'plant_sim':
             node.begin()
+        yield node, callbacks, state
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
 
+
+def measure(node_name, d, ticks, profile, paths=()):
+    with started(node_name, paths) as (node, callbacks, state):
         def tick(k):                                   # inputs are built outside the clock
             data = inputs(d, k % len(d['eta']), time.time_ns())
             c0 = time.process_time()
@@ -139,10 +150,7 @@ def measure(node_name, d, ticks, profile, paths=()):
             text = io.StringIO()
             pstats.Stats(profiler, stream=text).sort_stats('tottime').print_stats(profile)
             out['profile'] = text.getvalue()
-        node.destroy_node()
-        return out
-    finally:
-        rclpy.shutdown(context=context)
+    return out
 
 
 class OpcodeCounter:
@@ -177,29 +185,18 @@ class OpcodeCounter:
 
 def count_node(node_name, d, paths, n=200):
     """Bytecodes and calls per tick of one node (after 60 warm-up ticks)."""
-    context = rclpy.Context()
-    rclpy.init(context=context, args=['--ros-args'] + [
-        a for path in paths for a in ('--params-file', path)])
-    try:
-        node, callbacks = make(node_name, context)
-        estimated = node.get_parameter_or('estimator.enabled', None).value
-        state = ('state_pose', 'state_twist') if estimated else ('pose', 'twist')
-        if node_name == 'plant_sim':
-            node.begin()
+    with started(node_name, paths) as (node, callbacks, state):
         counter = OpcodeCounter()
         start, next_tick = time.time_ns(), time.monotonic()
         for k in range(60 + 3 * n):  # paced, stamped on the 100 Hz grid; every 3rd counted
             next_tick += 0.01        # (a traced tick takes about a period: the others catch up)
             time.sleep(max(0.0, next_tick - time.monotonic()))
-            data = inputs(d, k, start + k * 10_000_000)
+            data = inputs(d, k % len(d['eta']), start + k * 10_000_000)
             if k < 60 or k % 3:
                 one_tick(node_name, node, callbacks, data, state)
             else:
                 counter.run(one_tick, node_name, node, callbacks, data, state)
-        node.destroy_node()
-        return counter.summary(n)
-    finally:
-        rclpy.shutdown(context=context)
+    return counter.summary(n)
 
 
 def count_recorder(d, n=20):

@@ -286,14 +286,16 @@ class Recorder(Node):
 
     def _record_batch(self, topic: str, batch) -> None:
         """:meth:`_record` of each (log time, data, publish time) of ``batch``, in one write;
-        after an error, the rest one by one (each error counted, as :meth:`_record` does)."""
+        after an error, the rest one by one (each error counted, as :meth:`_record` does; a
+        message refused is not tried again, one written is not written twice)."""
         try:
             self._bag.write_batch(topic, batch)
         except (BagError, MessageDefinitionError, OSError) as err:
             self._errors += 1
             if self._errors == 1:
                 self.get_logger().error(f'cannot record {topic}: {err}')
-            for log_time, data, publish_time in batch[getattr(err, 'written', 0) + 1:]:
+            rest = getattr(err, 'written', 0) + getattr(err, 'rejected', 1)
+            for log_time, data, publish_time in batch[rest:]:
                 self._record(topic, data, log_time, publish_time)
 
     def message_counts(self) -> Dict[str, int]:

@@ -545,7 +545,8 @@ class BagWriter:
         where :meth:`write` would flush (the wall-clock period judged once per run between
         flushes), with the per-message work done once per run (the recorder's poll of one
         topic). Anything else (another type, a negative time) is written by :meth:`write`, one
-        message at a time. On an error, the exception's ``written`` says how many were."""
+        message at a time. On an error, the exception's ``written`` says how many of them are
+        in the bag and its ``rejected`` whether the next one was refused (1) or not (0)."""
         if self._closed or self._closing:
             self._check_open()
         entry = self._topics.get(topic)
@@ -557,10 +558,12 @@ class BagWriter:
         if ({*map(type, logs)} != _INT or {*map(type, datas)} != _BYTES
                 or {*map(type, publishes)} != _INT or min(logs) < 0):
             for done, (log, cdr, publish) in enumerate(messages):
+                count = entry.info.message_count
                 try:
                     self.write(topic, cdr, log, publish)
                 except Exception as exc:
-                    exc.written = done
+                    added = entry.info.message_count - count    # 1: a flush after it failed
+                    exc.written, exc.rejected = done + added, 1 - added
                     raise
             return
         info, channel, written, n = entry.info, entry.channel_id, 0, len(logs)
@@ -591,7 +594,7 @@ class BagWriter:
                 if end is not None:
                     self.flush()
         except Exception as exc:
-            exc.written = written
+            exc.written, exc.rejected = written, 0
             raise
 
     # -- durability

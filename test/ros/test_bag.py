@@ -610,7 +610,7 @@ def test_write_batch_takes_what_write_takes_and_fails_where_it_fails(tmp_path):
         writer.write_batch('/auv/pose', [(T0, bytearray(data), T0), (T0 + 5.0, data, T0)])
         with pytest.raises(BagError, match='negative log time') as caught:
             writer.write_batch('/auv/pose', [(T0 + 10, data, T0), (-1, data, T0)])
-        assert caught.value.written == 1
+        assert (caught.value.written, caught.value.rejected) == (1, 1)
         with pytest.raises(BagError, match='not added'):
             writer.write_batch('/auv/other', [(T0, data, T0)])
     assert BagReader(tmp_path / 'b').topics['/auv/pose'].message_count == 3

@@ -418,3 +418,22 @@ def test_recorder_log_time_follows_sim_time(ros_context, graph, tmp_path):
         recorder.destroy_node()
     log_times = [t for topic, _, _, t in BagReader(bag_dir) if topic == TOPIC]
     assert log_times == sim_times  # each pose logged at the sim time it was sent in
+
+
+@pytest.mark.parametrize('written, rejected, rest', [(2, 0, [2, 3]), (1, 1, [2, 3])])
+def test_a_batch_that_fails_goes_on_one_by_one(written, rejected, rest):
+    """After an error in BagWriter.write_batch the recorder writes the rest one message at a
+    time: not again the ones in the bag, not the one refused; the error counted once."""
+    from types import SimpleNamespace
+    from auv_ppsmc.ros.bag import BagError
+    error = BagError('disk full')
+    error.written, error.rejected = written, rejected
+
+    def fail(topic, batch):
+        raise error
+    one_by_one = []
+    fake = SimpleNamespace(_bag=SimpleNamespace(write_batch=fail), _errors=0,
+                           get_logger=lambda: SimpleNamespace(error=lambda text: None),
+                           _record=lambda topic, data, log, publish: one_by_one.append(data))
+    Recorder._record_batch(fake, '/t', [(k, k, k) for k in range(4)])
+    assert one_by_one == rest and fake._errors == 1
