@@ -385,7 +385,8 @@ def test_plant_sim_real_time_publishes_and_applies_failures(harness):
         'period_ms_p50', 'period_ms_p99', 'period_ms_max', 'jitter_ms_p99', 'jitter_ms_max')}
     assert all(math.isfinite(v) and v >= 0 for v in values.values())
     assert values['period_ms_p50'] <= values['period_ms_p99'] <= values['period_ms_max'] + 0.01
-    assert h.node.diag.value('period_samples') == len(h.node.period) > 20
+    # more than 20 poses: at least 21 ticks, of which every one but the first ends a period
+    assert h.node.diag.value('period_samples') == len(h.node.period) >= 20
 
 
 def test_stamp_join_completes_in_order_and_retargets():
