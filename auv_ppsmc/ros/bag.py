@@ -21,10 +21,11 @@ rosbag2 (Jazzy) lays it out, so that ``ros2 bag info``/``ros2 bag play``, ``rosb
 * ``metadata.yaml`` is version 9 (Jazzy): offered QoS profiles as a YAML sequence with policy
   names, type description hashes (RIHS01) from the installed ``.json`` type descriptions.
 
-:class:`BagReader` iterates ``(topic, type_name, cdr_bytes, log_time_ns)`` and deserializes with
-rclpy. Anything wrong with a bag on the way in raises :class:`BagError`, naming the file.
-Only :meth:`BagReader.deserialize` and :func:`qos_profile_to_dict` touch rclpy objects; the rest
-works without a ROS context.
+:class:`BagWriter` takes one message (``write``) or a topic's batch (``write_batch``, the same
+bytes); :class:`BagReader` iterates ``(topic, type_name, cdr_bytes, log_time_ns)`` and
+deserializes with rclpy. Anything wrong with a bag on the way in raises :class:`BagError`,
+naming the file. Only :meth:`BagReader.deserialize` and :func:`qos_profile_to_dict` touch
+rclpy objects; the rest works without a ROS context.
 """
 
 from __future__ import annotations

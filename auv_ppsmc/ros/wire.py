@@ -13,7 +13,8 @@ Types (the topic contract's per-tick types):
   (position x y z, orientation x y z w);
 * ``TwistStamped``, ``AccelStamped``, ``WrenchStamped`` (a header and two Vector3):
   :func:`encode_vector6` / :func:`decode_stamped` with 6 values;
-* ``Float64MultiArray`` with one dimension: :func:`encode_array` / :func:`decode_array`;
+* ``Float64MultiArray`` with one dimension: :func:`encode_array` / :func:`decode_array`
+  (:func:`array_decoder` for a stream of them);
 * ``Float64``, ``rosgraph_msgs/Clock``, ``UInt64``: :func:`encode_float64`,
   :func:`encode_clock`, :func:`encode_uint64` and their decoders;
 * ``diagnostic_msgs/DiagnosticArray``: :func:`encode_diagnostics` (each node's status, 1 Hz).
