@@ -581,12 +581,11 @@ class BagWriter:
                 else:
                     end = next(k + 1 for k in range(written, n) if logs[k] >= due)
                 stop = n if end is None else end
-                run = logs[written:stop]
-                self._writer.add_messages(channel, run, datas[written:stop],
-                                          publishes[written:stop], info.message_count)
-                info.message_count += len(run)
-                self._pending += len(run)
-                first, last = min(run), max(run)
+                first, last = self._writer.add_messages(
+                    channel, logs[written:stop], datas[written:stop], publishes[written:stop],
+                    info.message_count)
+                info.message_count += stop - written
+                self._pending += stop - written
                 if self._start_ns is None or first < self._start_ns:
                     self._start_ns = first
                 if last > self._end_ns:

@@ -22,7 +22,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from auv_ppsmc.ros import validate, wire
 from auv_ppsmc.ros.durations import DurationHistogram
 from auv_ppsmc.ros.node_util import (apply_realtime, Diagnostics, PolledSubscription,
-                                     SHUTDOWN_RACE)
+                                     publish_unless_shut_down)
 from auv_ppsmc.ros.params import ParameterBinding, SafeParameterService
 from auv_ppsmc.ros.topics import (ANALYSIS, DATA_DEPTH, data_qos, expected_subscribers,
                                   LOCKSTEP_WRITER_DEPTH, name, TOPICS)
@@ -277,13 +277,8 @@ class GraphNode(Node):
     def send(self, key, pub, msg):
         """Publish (a message, or its CDR bytes from :mod:`auv_ppsmc.ros.convert`) and count;
         nothing once the context is shut down (:func:`node_util.publish_unless_shut_down`)."""
-        try:                                 # publish_unless_shut_down, inline (per tick)
-            pub.publish(msg)
-        except SHUTDOWN_RACE:
-            if self.context.ok():
-                raise
-            return
-        self.diag.increment(_PUBLISHED[key])
+        if publish_unless_shut_down(pub, msg, self.context):
+            self.diag.increment(_PUBLISHED[key])
 
     def analysis_due(self, key):
         """Whether this tick's message on the analysis topic ``key`` is to be published
@@ -403,10 +398,9 @@ class GraphNode(Node):
         :attr:`received_ns` is the time (system clock, ns) the middleware received its
         message (None outside them, or where the middleware gives none)."""
         for subscription, checked in self._polled:
-            take, msg_class = subscription.handle.take_message, subscription.msg_class
-            while (taken := take(msg_class, True)) is not None:    # PolledSubscription.waiting
-                self.received_ns = taken[1].get('received_timestamp') or None
-                checked(taken[0])
+            for data, info in subscription.waiting():
+                self.received_ns = info.get('received_timestamp') or None
+                checked(data)
         self.received_ns = None
 
     def destroy_node(self):

@@ -81,8 +81,11 @@ class FastWriter(Writer):
         ``logs``, ``datas``, ``publishes`` in order, their sequence numbers counting from
         ``sequence``: the same stream, byte for byte. A batch that fits in the open chunk is
         one write (the recorder's poll of one topic); one that would roll the chunk over goes
-        message by message."""
+        message by message. Returns (earliest, latest) log time (None for no message)."""
         n = len(logs)
+        if not n:
+            return None
+        first, last = min(logs), max(logs)
         chunk = getattr(self, '_Writer__chunk_builder', None)
         buffer = chunk.record_writer._buffer if getattr(self, '_fast', False) else None
         lengths = list(map(len, datas))
@@ -91,10 +94,7 @@ class FastWriter(Writer):
             for log_time, data, publish_time in zip(logs, datas, publishes):
                 self.add_message(channel_id, log_time, data, publish_time, sequence)
                 sequence += 1
-            return
-        if not n:
-            return
-        first, last = min(logs), max(logs)
+            return first, last
         stats = self._Writer__statistics                  # Writer.add_message's bookkeeping
         if stats.message_count == 0 or first < stats.message_start_time:
             stats.message_start_time = first
@@ -118,6 +118,7 @@ class FastWriter(Writer):
                           range(sequence, sequence + n), logs, publishes)
         parts[1::2] = datas
         buffer.write(b''.join(parts))
+        return first, last
 
 
 #: Whether this version of the library has the private state :class:`FastWriter` keeps.

@@ -226,21 +226,23 @@ def encode_diagnostics(stamp_ns, frame, statuses):
     ``statuses``, each (level 0-255, name, message, hardware_id, [(key, value), ...])."""
     out = bytearray(_LE)
 
+    def uint32(value):                    # aligned to 4 from the body's start
+        out.extend(b'\x00' * _pad(len(out) - 4, 4) + struct.pack('<I', value))
+
     def text(value):
         raw = str(value).encode('utf-8') + b'\x00'
-        out.extend(b'\x00' * _pad(len(out) - 4, 4))
-        out.extend(struct.pack('<I', len(raw)))
+        uint32(len(raw))
         out.extend(raw)
 
     out.extend(struct.pack('<iI', *_stamp_parts(stamp_ns)))
     text(frame)
-    out.extend(b'\x00' * _pad(len(out) - 4, 4) + struct.pack('<I', len(statuses)))
+    uint32(len(statuses))
     for level, name, message, hardware_id, values in statuses:
         out.append(level)
         text(name)
         text(message)
         text(hardware_id)
-        out.extend(b'\x00' * _pad(len(out) - 4, 4) + struct.pack('<I', len(values)))
+        uint32(len(values))
         for key, value in values:
             text(key)
             text(value)
