@@ -398,9 +398,10 @@ class GraphNode(Node):
         :attr:`received_ns` is the time (system clock, ns) the middleware received its
         message (None outside them, or where the middleware gives none)."""
         for subscription, checked in self._polled:
-            for data, info in subscription.waiting():
-                self.received_ns = info.get('received_timestamp') or None
-                checked(data)
+            take = subscription.take                  # per message: no generator
+            while (taken := take()) is not None:
+                self.received_ns = taken[1].get('received_timestamp') or None
+                checked(taken[0])
         self.received_ns = None
 
     def destroy_node(self):

@@ -434,7 +434,7 @@ class Diagnostics:
 
 class PolledSubscription:
     """A raw subscription the executor never sees: its owner takes the waiting messages when
-    it wants them (:meth:`waiting`), so a message's arrival wakes nobody.
+    it wants them (:meth:`take`, :meth:`waiting`), so a message's arrival wakes nobody.
 
     ``node``: the rclpy Node; ``msg_class``, ``topic``, ``qos``: as ``create_subscription``.
     Destroy it (:meth:`destroy`) before the node.
@@ -447,13 +447,13 @@ class PolledSubscription:
                                               qos.get_c_qos_profile())
         self.msg_class, self.qos_profile, self.topic_name = msg_class, qos, topic
 
+    def take(self):
+        """The oldest waiting message as (CDR bytes, message info), or None."""
+        return self.handle.take_message(self.msg_class, True)
+
     def waiting(self):
         """Each waiting message, oldest first, as (CDR bytes, message info), until none is."""
-        take, msg_class = self.handle.take_message, self.msg_class
-        while True:
-            taken = take(msg_class, True)
-            if taken is None:
-                return
+        while (taken := self.take()) is not None:
             yield taken
 
     def get_publisher_count(self):
