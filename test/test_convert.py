@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
+from auv_ppsmc.core import frames
 from auv_ppsmc.ros import convert, wire
 
 #: ROS time as builtin_interfaces/Time holds it: int32 seconds, nanoseconds below 1e9.
@@ -75,6 +76,22 @@ def test_vec6_bytes_are_the_vec6_message(cls, values, stamp, frame):
     np.testing.assert_array_equal(from_msg(ours), values)
     sample = wire.decode_stamped(serialize_message(to_msg(values, stamp, frame)), 6)
     np.testing.assert_array_equal(convert.vec6_of(sample), values)
+
+
+@given(eta=ETA, values=VEC6, stamp=STAMPS, frame=FRAMES,
+       form=st.sampled_from([list, tuple, np.array]))
+def test_the_one_call_encoders_give_the_general_paths_bytes(eta, values, stamp, frame, form):
+    """pose_bytes and vec6_bytes of six floats (a list or tuple, an int stamp) pack in one call;
+    the bytes are those of the general path (wire.encode_pose / encode_vector6), and arrays
+    and numpy stamps still take the general path."""
+    eta_f = [float(v) for v in eta]
+    general_pose = wire.encode_pose(stamp, frame, eta_f[:3],
+                                    frames.quaternion_of_angles(*eta_f[3:]))
+    assert convert.pose_bytes(form(eta_f), stamp, frame) == general_pose
+    assert convert.pose_bytes(form(eta_f), np.int64(stamp), frame) == general_pose
+    general = wire.encode_vector6(stamp, frame, [float(v) for v in values])
+    assert convert.vec6_bytes(form(values), stamp, frame) == general
+    assert convert.vec6_bytes(form(values), np.int64(stamp), frame) == general
 
 
 def test_pose_orientation_is_the_zyx_quaternion():

@@ -381,9 +381,14 @@ def _clip(v, lo, hi):
 
 
 def angles_of_quaternion(x, y, z, w, psi_hint=None):
-    """:func:`euler_from_quaternion` for one sample, as a tuple of floats (no numpy)."""
+    """:func:`euler_from_quaternion` for one sample, as a tuple of floats (no numpy): the
+    arithmetic of :func:`_euler` and :func:`_clip` written out (one call per message)."""
     n = math.sqrt(x * x + y * y + z * z + w * w)
-    phi, theta, psi = _euler(x / n, y / n, z / n, w / n, math.atan2, math.asin, _clip)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    s = 2 * (w * y - z * x)
+    phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    theta = math.asin(-1.0 if s < -1.0 else 1.0 if s > 1.0 else s)
+    psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     if psi_hint is not None:
         psi = psi_hint + (psi - psi_hint + math.pi) % (2 * math.pi) - math.pi
     return phi, theta, psi

@@ -86,10 +86,13 @@ def _reference_at(h, eta_d, eta_d_dot, eta_d_ddot):
             eta_d_ddot)
 
 
+_SLIDING_LABELS = {}      # the keys present -> their label (built once)
+
+
 def sliding_vector(info):
     """(label, values) of the sliding variables in the law's ``info``: six floats per entry
     (a scalar repeated), a non-finite one as 0 (lists: no numpy operation per element)."""
-    names, values = [], []
+    present, values = [], []
     for key in SLIDING_KEYS:
         if key in info:
             a = np.asarray(info[key], float)
@@ -97,8 +100,13 @@ def sliding_vector(info):
             if len(row) != 6:
                 row = np.broadcast_to(a, (6,)).tolist()
             values += [x if math.isfinite(x) else 0.0 for x in row]
-            names += [f'{key}.{axis}' for axis in AXES]
-    return array_label('sliding', names), values
+            present.append(key)
+    present = tuple(present)
+    label = _SLIDING_LABELS.get(present)
+    if label is None:
+        label = _SLIDING_LABELS[present] = array_label(
+            'sliding', [f'{key}.{axis}' for key in present for axis in AXES])
+    return label, values
 
 
 class ControllerNode(GraphNode):

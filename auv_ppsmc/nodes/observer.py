@@ -12,6 +12,7 @@ within it integrated in one-period steps, past it a reset. Details: docs/node_gr
 """
 
 from collections import deque
+from functools import partial
 import math
 import struct
 import sys
@@ -70,8 +71,8 @@ class ObserverNode(GraphNode):
         self.pub_state_pose = self.publisher('state_pose', PoseStamped)
         self.pub_state_twist = self.publisher('state_twist', TwistStamped)
         self.pub_estimate = self.publisher('estimate', WrenchStamped)
-        self.subscribe('pose', PoseStamped, lambda m: self.on_part('pose', m))
-        self.subscribe('twist', TwistStamped, lambda m: self.on_part('twist', m))
+        self.subscribe('pose', PoseStamped, partial(self.on_part, 'pose'))
+        self.subscribe('twist', TwistStamped, partial(self.on_part, 'twist'))
         self.subscribe('wrench_achieved', WrenchStamped, self.on_wrench)
         self._check_stability(self.settings)
         self.start_barrier()

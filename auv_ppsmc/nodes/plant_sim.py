@@ -129,6 +129,8 @@ class PlantSimNode(GraphNode):
         self.fault = ThrusterFault.from_settings(settings)
         self.within_limits = allocator.within_limits
         self.n_ticks = int(round(settings['duration_s'] / self.dt))
+        self.substeps = settings['plant.substeps']           # per tick: no settings lookup
+        self.end_ns = settings['duration_s'] * 1e9 - self.dt * 0.5e9   # real time's last tick
 
     def on_settings(self, settings):
         old = self.sensor_settings if hasattr(self, 'sensor_settings') else None
@@ -322,7 +324,7 @@ class PlantSimNode(GraphNode):
         self.publish_state(self.now_ns(), x)
         self.publish_disturbance(self.scenario_time(), self.x, self.stamp,
                                  lambda: self.applied_wrench(self._held_at(now)))
-        if now - self.first_timer_ns >= self.settings['duration_s'] * 1e9 - self.dt * 0.5e9:
+        if now - self.first_timer_ns >= self.end_ns:
             self.finish('scenario complete')
 
     def integrate_to(self, steady_ns):
@@ -335,7 +337,7 @@ class PlantSimNode(GraphNode):
             end = steady_ns if expiry is None or expiry <= self.x_ns else min(steady_ns, expiry)
             live = received is not None and (expiry is None or self.x_ns < expiry)
             h = (end - self.x_ns) * 1e-9
-            substeps = max(1, math.ceil(h / self.dt * self.settings['plant.substeps'] - 1e-9))
+            substeps = max(1, math.ceil(h / self.dt * self.substeps - 1e-9))
             self.x = self.plant.step(self.scenario_time(), self.x, self.held_wrench(live), h,
                                      substeps)
             self.x_ns = end

@@ -22,7 +22,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from auv_ppsmc.ros import validate, wire
 from auv_ppsmc.ros.durations import DurationHistogram
 from auv_ppsmc.ros.node_util import (apply_realtime, Diagnostics, PolledSubscription,
-                                     publish_unless_shut_down)
+                                     SHUTDOWN_RACE)
 from auv_ppsmc.ros.params import ParameterBinding, SafeParameterService
 from auv_ppsmc.ros.topics import (ANALYSIS, DATA_DEPTH, data_qos, expected_subscribers,
                                   LOCKSTEP_WRITER_DEPTH, name, TOPICS)
@@ -166,6 +166,11 @@ class GraphNode(Node):
         #: Age (ns) beyond which an input is stale: the grace time (both read-only).
         self.stale_ns = int(self.stale_timeout_periods * self.dt * 1e9)
         self._late_ns = self.late_timeout_periods * self.dt * 1e9
+        #: Real time with the late check on (:meth:`skip_if_late` on the per-message path).
+        self._late_check = bool(not self.lockstep and self.late_timeout_periods)
+        #: The clock of :meth:`now_ns` itself on the per-message paths (one call fewer).
+        self._clock_ns = self.now_ns if sim_time else time.time_ns
+        self._raw_publish = {}           # key -> (publisher, its handle's publish_raw)
         period = int(self.declare_parameter(
             'analysis_period_ticks', ANALYSIS_PERIOD_TICKS, _describe(
                 'Real time: publish the analysis topics (' + ', '.join(
@@ -220,14 +225,18 @@ class GraphNode(Node):
 
     def skip_if_late(self, what, stamp_ns, counter):
         """True (counted in ``counter``, fault ``late`` WARN) when the input ``what`` stamped
-        ``stamp_ns`` is late (:meth:`late_by`) and is to be skipped."""
-        late = self.late_by(stamp_ns)
-        if late:
-            self.diag.increment(counter)
-            self.set_fault('late', Diagnostics.WARN,
-                           f'{what} {late / 1e6:.1f} ms old when handled (late, or the clocks '
-                           'are not synchronised): skipped')
-        return bool(late)
+        ``stamp_ns`` is late (:meth:`late_by`, computed here without its calls) and is to be
+        skipped."""
+        if not self._late_check:
+            return False
+        late = self._clock_ns() - stamp_ns
+        if late <= self._late_ns:
+            return False
+        self.diag.increment(counter)
+        self.set_fault('late', Diagnostics.WARN,
+                       f'{what} {late / 1e6:.1f} ms old when handled (late, or the clocks '
+                       'are not synchronised): skipped')
+        return True
 
     def _check_candidate(self, settings):
         """Refusal reason for candidate settings (startup and every live change), or None:
@@ -276,9 +285,23 @@ class GraphNode(Node):
 
     def send(self, key, pub, msg):
         """Publish (a message, or its CDR bytes from :mod:`auv_ppsmc.ros.convert`) and count;
-        nothing once the context is shut down (:func:`node_util.publish_unless_shut_down`)."""
-        if publish_unless_shut_down(pub, msg, self.context):
-            self.diag.increment(_PUBLISHED[key])
+        nothing once the context is shut down (as :func:`node_util.publish_unless_shut_down`).
+        Bytes go straight to the publisher handle's ``publish_raw``, which is what
+        ``Publisher.publish`` calls for them (without its Python frames)."""
+        raw = self._raw_publish.get(key)
+        if raw is None or raw[0] is not pub:
+            raw = self._raw_publish[key] = (pub, pub.handle.publish_raw)
+        try:
+            if type(msg) is bytes:
+                raw[1](msg)
+            else:
+                pub.publish(msg)
+        except SHUTDOWN_RACE:
+            if self.context.ok():
+                raise
+            return
+        counts, counter = self.diag.counts, _PUBLISHED[key]
+        counts[counter] = counts.get(counter, 0) + 1
 
     def analysis_due(self, key):
         """Whether this tick's message on the analysis topic ``key`` is to be published
@@ -347,8 +370,10 @@ class GraphNode(Node):
         if stamped:
             checked = self._stamped_path(key, received, decode.layout, pose, callback, general)
         else:
+            counts = diag.counts
+
             def checked(data):
-                diag.increment(received)
+                counts[received] = counts.get(received, 0) + 1
                 general(data)
         if poll:
             subscription = PolledSubscription(self, msg_type, name(key), qos or data_qos())
@@ -363,7 +388,7 @@ class GraphNode(Node):
         checked here in one function (the validator's checks on the fields, in its order);
         any other goes to ``general`` (decode, :meth:`InputValidator.check_sample`), which
         decides as it always did. Equal message for message (test/ros/test_validate.py)."""
-        counts, validator, now_ns = self.diag.counts, self.validator, self.now_ns
+        counts, validator, now_ns = self.diag.counts, self.validator, self._clock_ns
         last_stamp, isfinite, quaternion_problem = (validator.last_stamp, math.isfinite,
                                                     validate.quaternion_problem)
         new, sample, ns = tuple.__new__, wire.Sample, 1_000_000_000   # Sample without its lambda
@@ -398,8 +423,8 @@ class GraphNode(Node):
         :attr:`received_ns` is the time (system clock, ns) the middleware received its
         message (None outside them, or where the middleware gives none)."""
         for subscription, checked in self._polled:
-            take = subscription.take                  # per message: no generator
-            while (taken := take()) is not None:
+            take, msg_class = subscription.handle.take_message, subscription.msg_class
+            while (taken := take(msg_class, True)) is not None:     # PolledSubscription.take
                 self.received_ns = taken[1].get('received_timestamp') or None
                 checked(taken[0])
         self.received_ns = None

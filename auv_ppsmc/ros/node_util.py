@@ -48,7 +48,7 @@ TEARDOWN_TIMEOUT_S = 5.0
 # context is not valid" (SingleThreadedExecutor), InvalidHandle, and pybind11's RuntimeError
 # "Unable to convert call argument '0' to Python object" (EventsExecutor). All are
 # RuntimeErrors; they count as a shutdown only when the context is no longer ok.
-_SHUTDOWN_RACE = (RuntimeError,)
+SHUTDOWN_RACE = (RuntimeError,)
 
 
 def publish_unless_shut_down(publisher, msg, context):
@@ -57,7 +57,7 @@ def publish_unless_shut_down(publisher, msg, context):
     would log as FATAL). Any other failure is raised."""
     try:
         publisher.publish(msg)
-    except _SHUTDOWN_RACE:
+    except SHUTDOWN_RACE:
         if context.ok():
             raise
         return False
@@ -100,7 +100,7 @@ def spin(executor, context=None, timeout_sec=0.1, stop=None):
     while context.ok() and not (stop is not None and stop()):
         try:
             executor.spin_once(timeout_sec=timeout_sec)
-        except _SHUTDOWN_RACE:
+        except SHUTDOWN_RACE:
             if context.ok():
                 raise
 
@@ -194,7 +194,7 @@ def _run(node_factory, args, signals, teardown_timeout, executor_kind=None):
             executor = create_executor(kind=executor_kind)
             made = node_factory()
             nodes = list(made) if isinstance(made, (list, tuple)) else [made]
-        except (ValueError, *_SHUTDOWN_RACE) as exc:     # ConfigError is a ValueError
+        except (ValueError, *SHUTDOWN_RACE) as exc:     # ConfigError is a ValueError
             return start_failed(exc, signals)
         for node in nodes:
             executor.add_node(node)

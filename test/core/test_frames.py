@@ -80,6 +80,18 @@ def test_angles_of_quaternion_is_euler_from_quaternion(q, hint):
                                atol=1e-7)
 
 
+@given(q=st.tuples(*[st.floats(-10, 10)] * 4).filter(lambda q: math.hypot(*q) > 1e-3),
+       hint=st.one_of(st.none(), ANGLE))
+def test_angles_of_quaternion_is_the_shared_euler_formula_bit_for_bit(q, hint):
+    """The per-message form writes _euler and _clip out: the same floats, bit for bit, as the
+    shared formula with math's functions (so lock-step is unchanged by it)."""
+    n = math.sqrt(sum(c * c for c in q))
+    phi, theta, psi = frames._euler(*(c / n for c in q), math.atan2, math.asin, frames._clip)
+    if hint is not None:
+        psi = hint + (psi - hint + math.pi) % (2 * math.pi) - math.pi
+    assert frames.angles_of_quaternion(*q, psi_hint=hint) == (phi, theta, psi)
+
+
 @given(phi=st.floats(-math.pi + 1e-6, math.pi - 1e-6), theta=st.floats(-1.5, 1.5), psi=ANGLE)
 def test_angles_survive_a_quaternion_round_trip_with_the_yaw_as_hint(phi, theta, psi):
     back = frames.angles_of_quaternion(*frames.quaternion_of_angles(phi, theta, psi),
