@@ -13,8 +13,8 @@ the middleware adds per message is not in it (``bench/noop_chain.py`` measures t
 (``sys.settrace`` opcode events over every third of 600 ticks paced at 100 Hz and stamped on
 its grid; a count, not a time, so that it does not drift with this VM's speed), per
 node and per function, and the recorder's per poll of 100 messages (ten topics of ten, its
-subscriptions fed in-process through stand-in handles). The harness's own ``one_tick`` is
-counted too (~150-200 per tick), and its handles' ``take_message`` in the recorder's count.
+subscriptions fed in-process through stand-in ``take``s). The harness's own ``one_tick`` is
+counted too (~150-200 per tick), and its stand-in ``take`` in the recorder's count.
 
 Usage::
 
@@ -200,36 +200,25 @@ def count_node(node_name, d, paths, n=200):
     return counter.summary(n)
 
 
-class FakeHandles:
-    """Stand-ins for the recorder's subscription handles: each takes ten messages of ``data``
-    after every :meth:`refill`, then None (what ``take_message(msg_class, True)`` returns)."""
+class FakeTakes:
+    """Stand-ins for the recorder's subscriptions' ``take``: each takes ten messages of
+    ``data`` after every :meth:`refill`, then None (what ``PolledSubscription.take`` returns)."""
 
     def __init__(self, data, subscriptions):
-        self.data, self.subscriptions = data, list(subscriptions)
-        self.real = [s.handle for s in self.subscriptions]
-        self.waiting = {}
-        for s in self.subscriptions:
-            s.handle = self._handle(s)
+        self.data, self.waiting = data, []
+        for s in subscriptions:
+            s.take = self._take()
 
-    def _handle(self, subscription):
-        waiting = self.waiting.setdefault(id(subscription), [])
-
-        class Handle:
-            @staticmethod
-            def take_message(msg_class, raw):
-                return waiting.pop() if waiting else None
-        return Handle()
+    def _take(self):
+        waiting = []
+        self.waiting.append(waiting)
+        return lambda: waiting.pop() if waiting else None
 
     def refill(self):
         now = time.time_ns()
-        for s in self.subscriptions:
-            self.waiting[id(s)][:] = [(self.data, {'received_timestamp': now + k,
-                                                   'source_timestamp': now + k})
-                                      for k in reversed(range(10))]
-
-    def restore(self):
-        for s, handle in zip(self.subscriptions, self.real):
-            s.handle = handle
+        for waiting in self.waiting:
+            waiting[:] = [(self.data, {'received_timestamp': now + k, 'source_timestamp': now + k})
+                          for k in reversed(range(10))]
 
 
 def count_recorder(d, n=20):
@@ -246,17 +235,16 @@ def count_recorder(d, n=20):
             Parameter('bag_path', value=os.path.join(tempfile.mkdtemp(), 'bag')),
             Parameter('topics', value=topics), Parameter('discover', value=False)])
         data = vec6_bytes(d['tau'][0], time.time_ns())
-        handles = FakeHandles(data, node._subscriptions_by_topic.values())
+        takes = FakeTakes(data, node._subscriptions_by_topic.values())
         for _ in range(5):
-            handles.refill()
+            takes.refill()
             node._record_waiting()
             time.sleep(0.1)
         counter = OpcodeCounter()
         for _ in range(n):
             time.sleep(0.1)
-            handles.refill()
+            takes.refill()
             counter.run(node._record_waiting)
-        handles.restore()
         node.close()
         node.destroy_node()
         return counter.summary(n)

@@ -80,10 +80,10 @@ def test_vec6_bytes_are_the_vec6_message(cls, values, stamp, frame):
 
 @given(eta=ETA, values=VEC6, stamp=STAMPS, frame=FRAMES,
        form=st.sampled_from([list, tuple, np.array]))
-def test_the_one_call_encoders_give_the_general_paths_bytes(eta, values, stamp, frame, form):
-    """pose_bytes and vec6_bytes of six floats (a list or tuple, an int stamp) pack in one call;
-    the bytes are those of the general path (wire.encode_pose / encode_vector6), and arrays
-    and numpy stamps still take the general path."""
+def test_pose_and_vec6_bytes_of_any_form_are_the_encoders_bytes(eta, values, stamp, frame, form):
+    """pose_bytes and vec6_bytes of six floats as a list, a tuple or an array, with an int or
+    a numpy stamp, give the bytes of wire.encode_pose (with quaternion_of_angles) and
+    wire.encode_vector6."""
     eta_f = [float(v) for v in eta]
     general_pose = wire.encode_pose(stamp, frame, eta_f[:3],
                                     frames.quaternion_of_angles(*eta_f[3:]))

@@ -233,8 +233,8 @@ class Recorder(Node):
         if topic != '/clock' and not self._sim_time and self._bag.has_topic(topic):
             now, batch = time.time_ns, []           # the per-tick topics: one batch a poll
             add = batch.append
-            take, msg_class = subscription.handle.take_message, subscription.msg_class
-            while (taken := take(msg_class, True)) is not None:   # PolledSubscription.take
+            take = subscription.take                # per message: no generator, no frame
+            while (taken := take()) is not None:
                 data, info = taken
                 received = info.get('received_timestamp') or now()
                 add((received, data, info.get('source_timestamp') or received))

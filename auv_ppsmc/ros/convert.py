@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from auv_ppsmc.core.frames import (_quaternion, angles_of_quaternion, euler_from_quaternion,
-                                   quaternion_from_euler, quaternion_of_angles)
+                                   quaternion_from_euler)
 from auv_ppsmc.ros import wire
 
 EARTH_FRAME = 'map_ned'
@@ -161,31 +161,14 @@ def wrench_to_vec6(msg):
 # --- the fast path: bytes out, samples in ----------------------------------------------------
 
 
-def _floats6(values, stamp_ns):
-    """True for the per-message case: six floats in a list or tuple and an int stamp (then
-    the encoders below pack them in one call: :func:`wire.encode_pose` and
-    :func:`wire.encode_vector6` written out, the same bytes)."""
-    return (type(values) in (list, tuple) and len(values) == 6
-            and {*map(type, values)} == _FLOAT and type(stamp_ns) is int)
-
-
 def pose_bytes(eta, stamp_ns, frame_id=EARTH_FRAME):
     """The CDR bytes of :func:`eta_to_pose` (PoseStamped)."""
-    if _floats6(eta, stamp_ns):
-        fmt, name = wire.stamped_struct(frame_id, 7)
-        sec, nanosec = divmod(stamp_ns, _NS)
-        return fmt.pack(wire.CDR_LE, sec, nanosec, len(name), name, *eta[:3],
-                        *_quaternion(*eta[3:], math.cos, math.sin))
-    e = _vec6(eta)
-    return wire.encode_pose(stamp_ns, frame_id, e[:3], quaternion_of_angles(*e[3:]))
+    e = _vec6(eta)                          # floats: the quaternion without float() of each
+    return wire.encode_pose(stamp_ns, frame_id, e[:3], _quaternion(*e[3:], math.cos, math.sin))
 
 
 def vec6_bytes(values, stamp_ns, frame_id=BODY_FRAME):
     """The CDR bytes of a TwistStamped, AccelStamped or WrenchStamped (one layout)."""
-    if _floats6(values, stamp_ns):
-        fmt, name = wire.stamped_struct(frame_id, 6)
-        sec, nanosec = divmod(stamp_ns, _NS)
-        return fmt.pack(wire.CDR_LE, sec, nanosec, len(name), name, *values)
     return wire.encode_vector6(stamp_ns, frame_id, _vec6(values))
 
 

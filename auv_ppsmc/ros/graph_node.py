@@ -99,7 +99,7 @@ class GraphNode(Node):
       ``wait_for`` (comma-separated node names of the start barrier, '' = none),
       ``stale_timeout_periods`` (the grace time, default :data:`GRACE_PERIODS`),
       ``late_timeout_periods`` (default the grace time, 0 = off: an input whose stamp is older
-      than this by the node's clock when it is handled is late, see :meth:`late_by`: a
+      than this by the node's clock when it is handled is late, see :meth:`skip_if_late`: a
       backlog from past the grace time is not acted on, a merely late newest input is),
       ``analysis_period_ticks`` (real time: the :data:`ANALYSIS` topics every N ticks, 0 =
       never) and ``realtime.priority`` / ``realtime.lock_memory`` (SCHED_FIFO priority, 0 =
@@ -166,10 +166,11 @@ class GraphNode(Node):
         #: Age (ns) beyond which an input is stale: the grace time (both read-only).
         self.stale_ns = int(self.stale_timeout_periods * self.dt * 1e9)
         self._late_ns = self.late_timeout_periods * self.dt * 1e9
-        #: Real time with the late check on (:meth:`skip_if_late` on the per-message path).
+        #: Real time with the late check on (:meth:`skip_if_late`).
         self._late_check = bool(not self.lockstep and self.late_timeout_periods)
-        #: The clock of :meth:`now_ns` itself on the per-message paths (one call fewer).
-        self._clock_ns = self.now_ns if sim_time else time.time_ns
+        #: ``now_ns()``: the node's ROS time (ns): the system clock itself without sim time
+        #: (no Python frame on the per-message paths), else the node clock.
+        self.now_ns = self._node_clock_ns if sim_time else time.time_ns
         self._raw_publish = {}           # key -> (publisher, its handle's publish_raw)
         period = int(self.declare_parameter(
             'analysis_period_ticks', ANALYSIS_PERIOD_TICKS, _describe(
@@ -213,23 +214,15 @@ class GraphNode(Node):
     def settings(self):
         return self.binding.settings
 
-    def late_by(self, stamp_ns):
-        """Real time: the age (ns, by the node's clock now) of the input stamped ``stamp_ns``
-        if it is more than ``late_timeout_periods`` periods, else 0 (also when the check is off,
-        and in lock-step). A message that waited in a queue (a starved
-        process, a backlog after a stall) is late: acting on it would command from old data."""
-        if self.lockstep or not self.late_timeout_periods:
-            return 0
-        age = self.now_ns() - stamp_ns
-        return age if age > self._late_ns else 0
-
     def skip_if_late(self, what, stamp_ns, counter):
-        """True (counted in ``counter``, fault ``late`` WARN) when the input ``what`` stamped
-        ``stamp_ns`` is late (:meth:`late_by`, computed here without its calls) and is to be
-        skipped."""
+        """Real time: True (counted in ``counter``, fault ``late`` WARN) when the input ``what``
+        stamped ``stamp_ns`` is late: older by the node's clock now than
+        ``late_timeout_periods`` periods (never when the check is off, nor in lock-step). A
+        message that waited in a queue (a starved process, a backlog after a stall) is late:
+        acting on it would command from old data."""
         if not self._late_check:
             return False
-        late = self._clock_ns() - stamp_ns
+        late = self.now_ns() - stamp_ns
         if late <= self._late_ns:
             return False
         self.diag.increment(counter)
@@ -312,10 +305,9 @@ class GraphNode(Node):
         self._analysis_count[key] = count + 1
         return bool(self.analysis_period) and count % self.analysis_period == 0
 
-    def now_ns(self):
-        """The node's ROS time (ns): the system clock without sim time (cheaply), else the
-        node clock."""
-        return time.time_ns() if not self.sim_time else self.get_clock().now().nanoseconds
+    def _node_clock_ns(self):
+        """The node clock's time (ns): :attr:`now_ns` under sim time."""
+        return self.get_clock().now().nanoseconds
 
     def note_latency(self, stamp_ns):
         """Real time: record the age of the state stamped ``stamp_ns`` as this node answers it
@@ -388,7 +380,7 @@ class GraphNode(Node):
         checked here in one function (the validator's checks on the fields, in its order);
         any other goes to ``general`` (decode, :meth:`InputValidator.check_sample`), which
         decides as it always did. Equal message for message (test/ros/test_validate.py)."""
-        counts, validator, now_ns = self.diag.counts, self.validator, self._clock_ns
+        counts, validator, now_ns = self.diag.counts, self.validator, self.now_ns
         last_stamp, isfinite, quaternion_problem = (validator.last_stamp, math.isfinite,
                                                     validate.quaternion_problem)
         new, sample, ns = tuple.__new__, wire.Sample, 1_000_000_000   # Sample without its lambda
@@ -423,8 +415,8 @@ class GraphNode(Node):
         :attr:`received_ns` is the time (system clock, ns) the middleware received its
         message (None outside them, or where the middleware gives none)."""
         for subscription, checked in self._polled:
-            take, msg_class = subscription.handle.take_message, subscription.msg_class
-            while (taken := take(msg_class, True)) is not None:     # PolledSubscription.take
+            take = subscription.take                  # per message: no generator, no frame
+            while (taken := take()) is not None:
                 self.received_ns = taken[1].get('received_timestamp') or None
                 checked(taken[0])
         self.received_ns = None

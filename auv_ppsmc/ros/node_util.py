@@ -18,6 +18,7 @@ from contextlib import contextmanager
 import ctypes
 import faulthandler
 import gc
+from functools import partial
 import os
 import signal
 import sys
@@ -446,10 +447,9 @@ class PolledSubscription:
             self.handle = _rclpy.Subscription(node.handle, msg_class, topic,
                                               qos.get_c_qos_profile())
         self.msg_class, self.qos_profile, self.topic_name = msg_class, qos, topic
-
-    def take(self):
-        """The oldest waiting message as (CDR bytes, message info), or None."""
-        return self.handle.take_message(self.msg_class, True)
+        #: ``take()``: the oldest waiting message as (CDR bytes, message info), or None (the
+        #: handle's own call: no Python frame per message).
+        self.take = partial(self.handle.take_message, msg_class, True)
 
     def waiting(self):
         """Each waiting message, oldest first, as (CDR bytes, message info), until none is."""

@@ -37,7 +37,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray, UInt64
 
 _NS = 1_000_000_000
-CDR_LE = _LE = b'\x00\x01\x00\x00'          # CDR little endian, no options
+_LE = b'\x00\x01\x00\x00'          # CDR little endian, no options
 _BE = b'\x00\x00\x00\x00'
 
 #: Number of float values of each stamped type.
@@ -56,7 +56,7 @@ def _pad(offset, align):
 
 
 @lru_cache(maxsize=64)
-def stamped_struct(frame, n):
+def _stamped_struct(frame, n):
     """struct of a header with ``frame`` followed by ``n`` doubles (little endian)."""
     name = frame.encode('utf-8') + b'\x00'
     body = 8 + 4 + len(name)                  # sec, nanosec, length, chars (body offsets)
@@ -70,15 +70,15 @@ def _stamp_parts(stamp_ns):
 
 def encode_pose(stamp_ns, frame, position, quaternion):
     """PoseStamped bytes of a position (x, y, z) and a quaternion (x, y, z, w)."""
-    fmt, name = stamped_struct(frame, 7)
-    sec, nanosec = _stamp_parts(stamp_ns)
+    fmt, name = _stamped_struct(frame, 7)
+    sec, nanosec = divmod(int(stamp_ns), _NS)       # _stamp_parts, inline (per message)
     return fmt.pack(_LE, sec, nanosec, len(name), name, *position, *quaternion)
 
 
 def encode_vector6(stamp_ns, frame, values):
     """TwistStamped / AccelStamped / WrenchStamped bytes (the same layout) of six values."""
-    fmt, name = stamped_struct(frame, 6)
-    sec, nanosec = _stamp_parts(stamp_ns)
+    fmt, name = _stamped_struct(frame, 6)
+    sec, nanosec = divmod(int(stamp_ns), _NS)       # _stamp_parts, inline (per message)
     return fmt.pack(_LE, sec, nanosec, len(name), name, *values)
 
 

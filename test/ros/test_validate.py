@@ -257,7 +257,7 @@ def stream_node(ros_context):
     class StreamNode(GraphNode):
         def __init__(self, **kwargs):
             super().__init__('stream_probe', ['rate_hz'], **kwargs)
-            self.now_ns = self._clock_ns = lambda: NOW     # _clock_ns: the per-message paths'
+            self.now_ns = lambda: NOW
             for key, msg_type in (('pose', PoseStamped), ('twist', TwistStamped)):
                 self.subscribe(key, msg_type, seen.append)
             self.callbacks = {s.topic_name.rsplit('/', 1)[-1]: s.callback
