@@ -160,6 +160,9 @@ def observer_step_batch(state, eta_dot_prev, eta_dot, f0_start, f0_end, n, h, ga
 #: Rows of the packed input of :meth:`Aftsmdo.step_measured` (a (5, 6) array): the previous
 #: tick's measured pose and velocity, this tick's, and the wrench applied in between.
 MEASURED = rows('ObserverMeasuredRow', 'eta0 nu0 eta nu tau')
+#: The same with a sixth row, this tick's eta_dot as given (the state estimator's), which the
+#: kernel then takes instead of computing J(eta) nu ((6, 6) array).
+ESTIMATED = rows('ObserverEstimatedRow', 'eta0 nu0 eta nu tau eta_dot')
 
 
 @njit
@@ -168,12 +171,16 @@ def observer_step_measured(x, model, state, eta_dot_prev, n, h, gains, decay_phi
     """:func:`observer_step_batch` for one sample from the measured states ``x`` (rows
     :data:`MEASURED`), with the observer node's per-tick steps in the same call: eta_dot =
     J(eta) nu (eq. 1), f0 at both ends of the tick under the same wrench (eq. 22), and
-    Theta_hat as the body force M J^-1 Theta_hat. Writes ``eta_dot`` and ``force`` (1, 6);
-    returns (the kernel's (9, 1, 6), whether it and the force are finite)."""
+    Theta_hat as the body force M J^-1 Theta_hat. With a sixth row (:data:`ESTIMATED`) eta_dot
+    is that row. Writes ``eta_dot`` and ``force`` (1, 6); returns (the kernel's (9, 1, 6),
+    whether it and the force are finite)."""
     a0, a = angle_terms(row6(x, MEASURED.eta0)), angle_terms(row6(x, MEASURED.eta))
     r = rotation(a)
     nu, tau = row6(x, MEASURED.nu), row6(x, MEASURED.tau)
-    store6(eta_dot, 0, earth_rates_of(a, r, nu))
+    if x.shape[0] > ESTIMATED.eta_dot:
+        store6(eta_dot, 0, row6(x, ESTIMATED.eta_dot))
+    else:
+        store6(eta_dot, 0, earth_rates_of(a, r, nu))                         # eq. (1)
     f0_start, f0_end = np.empty((1, 6)), np.empty((1, 6))
     store6(f0_start, 0, nominal_earth_acceleration(model, a0, rotation(a0),
                                                    row6(x, MEASURED.nu0), tau))
@@ -278,9 +285,10 @@ class Aftsmdo:
 
     def step_measured(self, dt, x, model):
         """:meth:`step` from the measured states packed in ``x`` ((5, 6) float64, rows
-        :data:`MEASURED`) of one sample, eta_dot and f0 computed in the same kernel call
-        (``model``: the nominal vehicle's table): (Theta_hat (6,), Theta_hat as the body force
-        M J^-1 Theta_hat (6,), this tick's eta_dot (6,), whether all of it is finite)."""
+        :data:`MEASURED`; or (6, 6), rows :data:`ESTIMATED`: eta_dot given) of one sample,
+        eta_dot and f0 computed in the same kernel call (``model``: the nominal vehicle's
+        table): (Theta_hat (6,), Theta_hat as the body force M J^-1 Theta_hat (6,), this tick's
+        eta_dot (6,), whether all of it is finite)."""
         n, h, decay_phi, decay_delta = self._sub_steps(dt)
         eta_dot, force = np.empty((1, 6)), np.empty((1, 6))
         packed, finite = observer_step_measured(

@@ -37,6 +37,7 @@ GROUPS = ['rate_hz', 'observer.', 'estimator.', 'vehicle.', 'stability.policy']
 STATE_LABEL = array_label('observer', [f'{f}.{a}' for f in ObserverState.labels() for a in AXES])
 
 _PACK30 = struct.Struct('30d').pack_into      # Aftsmdo.step_measured's five rows
+_PACK36 = struct.Struct('36d').pack_into      # its six (the estimator's eta_dot)
 
 
 def observer_check(settings):
@@ -62,6 +63,7 @@ class ObserverNode(GraphNode):
         self.prev = None                 # (stamp, eta, nu) of the last state (estimated)
         self.prev_eta_dot = None         # its eta_dot
         self.measured = np.zeros((5, 6))  # real time: Aftsmdo.step_measured's input
+        self.estimated = np.zeros((6, 6))  # the same with the estimator
         self.yaw = None
         self.join = StampJoin(('pose', 'twist'))
         self.waiting = deque()           # lock-step: states waiting for the wrench of k-1
@@ -190,30 +192,34 @@ class ObserverNode(GraphNode):
     # --- the observer ------------------------------------------------------------------------
 
     def _estimate(self, eta_m, nu_m, tau):
-        """The estimator's (eta, nu, eta_dot) of this state (it restarts with the observer);
-        with the estimator on, as lists of floats."""
-        if not self.estimator.enabled:
-            eta_dot = np.einsum('...ij,...j->...i', frames.jacobian(eta_m), nu_m)  # simulate()
-            return eta_m, nu_m, eta_dot
+        """The estimator's (eta, nu, eta_dot) of this state as lists of floats (it restarts
+        with the observer)."""
         restart = self.prev is None or tau is None or self.k_est is None
         self.k_est = 0 if restart else self.k_est + 1
         return self.estimator.step_one(self.k_est, eta_m, nu_m, None if restart else tau)
 
     def _process(self, state, tau):
-        stamp, eta_m, nu_m = state
+        stamp, eta, nu = state
+        eta_dot = None                         # without the estimator: J(eta) nu
+        if self.estimator.enabled:            # floats: no numpy operation before the publish
+            eta, nu, eta_dot = self._estimate(eta, nu, tau)
+            self._publish_state(stamp, eta, nu)   # the controller's input: before the AFTSMDO
         dt = self._one_call(stamp, tau)
         if dt:                                 # real time, one period: one kernel call
-            _PACK30(self.measured, 0, *self.prev[1], *self.prev[2], *eta_m, *nu_m,
-                    *tau)                      # rows MEASURED, no numpy operation
-            _, force, eta_dot, finite = self.observer.step_measured(
-                dt, self.measured, self.nominal.model)
-            self.prev = state
+            if eta_dot is None:                # rows MEASURED, no numpy operation
+                x = self.measured
+                _PACK30(x, 0, *self.prev[1], *self.prev[2], *eta, *nu, *tau)
+            else:                              # rows ESTIMATED: the estimator's eta_dot
+                x = self.estimated
+                _PACK36(x, 0, *self.prev[1], *self.prev[2], *eta, *nu, *tau, *eta_dot)
+            _, force, eta_dot, finite = self.observer.step_measured(dt, x, self.nominal.model)
+            self.prev = (stamp, eta, nu)
             self.prev_eta_dot = eta_dot
             self._publish(stamp, force, finite, eta_dot)
             return
-        eta, nu, eta_dot = self._estimate(eta_m, nu_m, tau)
-        if self.estimator.enabled:            # floats: no numpy operation before the publish
-            self._publish_state(stamp, eta, nu)   # the controller's input: before the AFTSMDO
+        if eta_dot is None:
+            eta_dot = np.einsum('...ij,...j->...i', frames.jacobian(eta), nu)   # simulate()
+        else:
             eta, nu, eta_dot = np.array(eta), np.array(nu), np.array(eta_dot)
         state = (stamp, eta, nu)
         if self.prev is None or tau is None:
@@ -254,10 +260,10 @@ class ObserverNode(GraphNode):
             self.k_est = None
 
     def _one_call(self, stamp, tau):
-        """The tick's length if this state takes :meth:`Aftsmdo.step_measured` (real time, no
-        estimator, a wrench and a state about one period back), else None; lock-step keeps
-        ``simulate``'s own steps."""
-        if self.lockstep or self.estimator.enabled or self.prev is None or tau is None:
+        """The tick's length if this state takes :meth:`Aftsmdo.step_measured` (real time, a
+        wrench and a state about one period back), else None; lock-step keeps ``simulate``'s
+        own steps."""
+        if self.lockstep or self.prev is None or tau is None:
             return None
         dt = tick_dt(stamp, self.prev[0], self.dt)
         return dt if round(dt / self.dt) <= 1 else None

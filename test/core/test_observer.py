@@ -90,3 +90,35 @@ def test_step_measured_is_step_with_the_nodes_conversions():
     assert worst < 1e-9
     np.testing.assert_allclose(one_call.state.as_vector(), general.state.as_vector(),
                                rtol=1e-9, atol=1e-9)
+
+
+def test_step_measured_with_a_given_eta_dot_is_step_bit_for_bit():
+    """Rows ESTIMATED (the observer node with the state estimator, real time): the kernel
+    takes the sixth row as eta_dot; the estimate, its body force and the whole state equal
+    step fed the same eta_dot and the Python f0 and force, bit for bit, over 300 ticks."""
+    from auv_ppsmc.core.vehicle import Vehicle
+    settings = config.load_settings()
+    vehicle = Vehicle.nominal(settings)
+    gains = ObserverGains.from_settings(settings)
+    rng = np.random.default_rng(11)
+    one_call, general = Aftsmdo(gains), Aftsmdo(gains)
+    eta, nu = np.array([0.0, 0, 0, 0.1, 0.05, 0.3]), np.array([0.5, 0.1, 0, 0, 0, 0.05])
+    eta_dot = rng.normal(0, 0.3, 6)
+    one_call.reset(eta_dot)
+    general.reset(eta_dot)
+    for k in range(300):
+        dt = 0.01 + rng.uniform(-5e-4, 5e-4)
+        tau = 20 * np.sin(0.1 * k + np.arange(6))
+        eta1, nu1, eta_dot1 = eta + dt * eta_dot, nu + rng.normal(0, 0.01, 6), \
+            eta_dot + rng.normal(0, 0.05, 6)
+        x = np.array([eta, nu, eta1, nu1, tau, eta_dot1])
+        theta, force, eta_dot_out, finite = one_call.step_measured(dt, x, vehicle.model)
+        theta_ref = general.step(dt, eta_dot1,
+                                 vehicle.nominal_earth_acceleration(eta, nu, tau),
+                                 vehicle.nominal_earth_acceleration(eta1, nu1, tau))
+        assert finite
+        assert np.array_equal(eta_dot_out, eta_dot1)
+        assert np.array_equal(theta, theta_ref)
+        assert np.array_equal(force, vehicle.body_force_from_earth_acceleration(eta1, theta_ref))
+        eta, nu, eta_dot = eta1, nu1, eta_dot1
+    assert np.array_equal(one_call.state.as_vector(), general.state.as_vector())

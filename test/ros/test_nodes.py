@@ -159,6 +159,39 @@ def test_observer_with_the_estimator_publishes_the_state_and_the_estimate_per_st
         assert all_finite(h, key)
 
 
+def test_observer_with_the_estimator_one_kernel_call_publishes_the_general_paths_bytes(harness):
+    """Real time with the estimator: a state one period after the last takes one kernel call
+    (Aftsmdo.step_measured, rows ESTIMATED); the state estimate and the estimate it publishes
+    are the bytes of the general path (numpy conversions, Aftsmdo.step), tick for tick, over
+    a stream with a reset and a three-period gap (which both take the general path)."""
+    nodes = [harness(ObserverNode, **{'estimator.enabled': True}).node for _ in range(2)]
+    calls = [0, 0]
+    for i, node in enumerate(nodes):
+        node.sent = []
+        node.send = lambda key, pub, data, node=node: node.sent.append((key, data))
+        one_call = node._one_call
+
+        def counted(stamp, tau, i=i, one_call=one_call):
+            dt = one_call(stamp, tau)
+            calls[i] += bool(dt)
+            return dt if i == 0 else None      # node 1: the general path throughout
+        node._one_call = counted
+    rng = np.random.default_rng(3)
+    ticks = list(range(40)) + list(range(43, 80))
+    eta, nu = ETA.copy(), NU.copy()
+    for k in ticks:
+        stamp = 10**9 + int(k * PERIOD * 1e9)
+        eta, nu = eta + PERIOD * nu, nu + rng.normal(0, 0.01, 6)
+        tau = None if k == 20 else tuple(20 * np.sin(0.1 * k + np.arange(6)))
+        for node in nodes:
+            node._process((stamp, tuple(eta), tuple(nu)), tau)
+    assert calls[0] == len(ticks) - 3            # all but the first, the reset and the gap
+    assert calls[1] == calls[0]
+    keys = [key for key, _ in nodes[0].sent]
+    assert keys.count('estimate') == len(ticks) and keys.count('state_pose') == len(ticks)
+    assert nodes[0].sent == nodes[1].sent
+
+
 def test_observer_bridges_a_short_gap_and_resets_after_a_long_one(harness):
     """Real time: a gap of 6 periods in the states (a stalled process, within the grace time)
     is integrated in one-period steps (bridged_gaps, no reset, the estimate carries on); a gap
