@@ -20,6 +20,8 @@ Prints a markdown table; ``--json FILE`` writes every number.
 Usage::
 
     python bench/bench_realtime.py [--config config/default.yaml] [--window 20] [--json f]
+    python bench/bench_realtime.py --config config/vehicle.yaml \
+        --config config/sensors_typical.yaml --floor lean-bytes-poll-fifo-estimator
     python bench/bench_realtime.py --floor full-objects --floor lean-bytes --skip-product
     python bench/bench_realtime.py --skip-floor --skip-product --beside-tree /tmp/wt_old \
         --window 12 --windows 4          # A/B against another commit, in the same windows
@@ -69,6 +71,9 @@ FLOORS = {
     'lean-bytes-poll-fifo': ['--topics', 'lean', '--io', 'bytes', '--recorder', 'poll',
                              '--poll-inputs', '--priority', '50'],
 }
+#: The same with the state estimator's hop (the shape of config/vehicle.yaml).
+FLOORS['lean-bytes-poll-estimator'] = FLOORS['lean-bytes-poll'] + ['--estimator']
+FLOORS['lean-bytes-poll-fifo-estimator'] = FLOORS['lean-bytes-poll-fifo'] + ['--estimator']
 
 
 def percentiles(samples_ns, target_ns=None):
@@ -244,7 +249,7 @@ def run_product(config, warmup, window, work, overrides=(), launch_options=None,
 
     thread = threading.Thread(target=sampler, daemon=True)
     thread.start()
-    box['result'] = graph.launch([config], list(overrides), duration=duration,
+    box['result'] = graph.launch(list(config), list(overrides), duration=duration,
                                  bag_dir=Path(work) / 'bag', run_dir=run_dir, real_time=True,
                                  report=False, **(launch_options or {}))
     thread.join(timeout=5)
@@ -341,8 +346,9 @@ def run_beside_tree(tree, config, warmup, window, windows, work, domain, overrid
     real time on its own domain, and this tree's product beside it, sampled in the same
     windows: an A/B of two commits in the same machine state. Ratio: this tree / ``tree``."""
     duration = 40.0 + warmup + windows * window
-    cmd = [sys.executable, '-m', 'auv_ppsmc.cli', 'launch', '--config', str(config),
-           '--real-time', '--duration', str(duration), '--bag', str(Path(work) / 'beside_bag'),
+    cmd = [sys.executable, '-m', 'auv_ppsmc.cli', 'launch',
+           *[a for c in config for a in ('--config', str(c))], '--real-time',
+           '--duration', str(duration), '--bag', str(Path(work) / 'beside_bag'),
            '--domain-id', str(domain), '--no-report']
     for item in overrides:
         cmd += ['--set', item]
@@ -397,7 +403,8 @@ def table(results):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--config', default=str(REPO / 'config' / 'default.yaml'))
+    parser.add_argument('--config', action='append',
+                        help='parameter file (repeatable; default config/default.yaml)')
     parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
     parser.add_argument('--warmup', type=float, default=5.0)
     parser.add_argument('--window', type=float, default=20.0)
@@ -425,6 +432,7 @@ def main(argv=None):
                              "process's thread groups (main, dds.udp, ...), both sides")
     parser.add_argument('--json', help='write the numbers here')
     args = parser.parse_args(argv)
+    args.config = args.config or [str(REPO / 'config' / 'default.yaml')]
     results_transport = 'default' if args.floor_default_transport else 'loopback-udp'
     lo, hi = graph.domain_range()
     domain = lo + os.getpid() % (hi - lo + 1)

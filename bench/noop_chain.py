@@ -18,6 +18,11 @@ Roles and their topics (``--topics full``: every per-tick topic of the real-time
 * allocator: wrench_command -> thrusters/command, wrench_achieved, thrusters/saturation;
 * recorder: every topic, raw (serialized) callbacks.
 
+``--estimator``: the shape of ``estimator.enabled`` (``config/vehicle.yaml``): the observer
+publishes ``/auv/state_estimate/pose`` and ``/twist`` first, on the same trigger, and the
+controller takes them instead of ``/auv/pose`` and ``/auv/twist``, triggered by the estimate's
+twist (one hop more on the state-to-thrust path).
+
 ``--io objects`` publishes message objects and takes deserialized ones (what rclpy does by
 default); ``--io bytes`` publishes serialized bytes and takes raw bytes (the cheapest rclpy
 offers). ``--executor events|single`` as ``auv_ppsmc.ros.node_util``; ``--recorder spin``
@@ -60,6 +65,9 @@ TYPES = {
     '/auv/controller/sliding': Float64MultiArray, '/auv/thrusters/command': Float64MultiArray,
     '/auv/wrench_achieved': WrenchStamped, '/auv/thrusters/saturation': Float64,
 }
+#: --estimator: the observer's state estimate (and what the controller takes instead).
+ESTIMATE_TYPES = {'/auv/state_estimate/pose': PoseStamped,
+                  '/auv/state_estimate/twist': TwistStamped}
 ANALYSIS = ('/auv/sim/true_disturbance', '/auv/observer/state', '/auv/controller/sliding',
             '/auv/thrusters/saturation')
 ARRAY_SIZES = {'/auv/sim/state': 12, '/auv/observer/state': 48, '/auv/controller/sliding': 66,
@@ -88,6 +96,18 @@ ROLES = {
                    '/auv/thrusters/saturation')),
     'recorder': (tuple(TYPES), None, ()),
 }
+
+
+def estimator_shape():
+    """--estimator: TYPES with the state estimate, ROLES with the observer publishing it and
+    the controller taking it (triggered by its twist)."""
+    TYPES.update(ESTIMATE_TYPES)
+    inputs, trigger, outputs = ROLES['observer']
+    ROLES['observer'] = (inputs, trigger, tuple(ESTIMATE_TYPES) + outputs)
+    inputs, _, outputs = ROLES['controller']
+    ROLES['controller'] = (tuple(ESTIMATE_TYPES) + inputs[2:], '/auv/state_estimate/twist',
+                           outputs)
+    ROLES['recorder'] = (tuple(TYPES), None, ())
 
 
 def template(topic):
@@ -230,6 +250,9 @@ def main(argv=None):
     parser.add_argument('--extra', choices=('none', 'timer', 'reset'), default='none',
                         help='controller and allocator: plus a 100 Hz timer, or a timer reset '
                              'per trigger (a watchdog)')
+    parser.add_argument('--estimator', action='store_true',
+                        help='the shape with the state estimator (the observer publishes the '
+                             'state estimate, the controller takes it)')
     parser.add_argument('--priority', type=int, default=0,
                         help='SCHED_FIFO priority (and locked memory) of the control chain '
                              '(plant_sim, observer, controller, allocator), as the product '
@@ -238,6 +261,8 @@ def main(argv=None):
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    if args.estimator:
+        estimator_shape()
     rclpy.init(args=ros_args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = NoopNode(args.role, args)
     if args.priority and args.role in CHAIN:
