@@ -11,8 +11,8 @@ Diagnostics: ``ticks``, ``resets`` (transient restarts), ``stale_events``, ``sto
 ``late_states``, ``funnel_violations``, ``restarts``, ``latency_ms_*``.
 Modes: lock-step: every input of tick k joined by stamp; real time: each state with the newest
 reference (carried to its stamp) and estimate within the grace time (both taken when the state
-is complete and after each command: only states wake the node); past it one zero stop
-command, ERROR, and a transient restart when data returns. Details: docs/node_graph.md.
+is complete: only states wake the node); past it one zero stop command, ERROR, and a
+transient restart when data returns. Details: docs/node_graph.md.
 """
 
 from functools import partial
@@ -224,8 +224,6 @@ class ControllerNode(GraphNode):
                 if parts is None:
                     continue
             self.compute(stamp, parts)
-            if not self.lockstep:
-                self.poll_inputs()   # what came meanwhile: taken now, off the next state's path
 
     def _fresh_inputs(self, stamp, parts):
         """Real time: the state plus the newest other inputs if fresh, else None (stale)."""

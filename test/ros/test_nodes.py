@@ -274,28 +274,6 @@ def test_controller_stops_when_the_state_is_stale_and_resumes(harness):
     assert all_finite(h, 'wrench_command')
 
 
-def test_controller_takes_the_polled_inputs_again_after_each_command(harness):
-    """Real time: the reference and the estimate are taken when a state is complete and again
-    right after its command (what came meanwhile is then decoded off the next state's path):
-    two takes per command, each command right after a take."""
-    h = harness(ControllerNode)
-    h.listen('wrench_command', WrenchStamped)
-    feed_controller(h, now_ns(h))
-    h.wait_matched()
-    run_controller(h, 0.2)
-    events = []
-    send, poll = h.node.send, h.node.poll_inputs
-    h.node.send = lambda key, pub, msg: (events.append(key), send(key, pub, msg))[-1]
-    h.node.poll_inputs = lambda: (events.append('poll'), poll())[-1]
-    run_controller(h, 0.3)
-    taken = [e for e in events if e in ('poll', 'wrench_command')]
-    commands = taken.count('wrench_command')
-    assert commands > 10 and h.level == OK, h.node.diag.message
-    assert taken.count('poll') == 2 * commands
-    assert all(taken[i - 1] == 'poll' and taken[i + 1] == 'poll'
-               for i, e in enumerate(taken) if e == 'wrench_command')
-
-
 def test_controller_bridges_a_gap_within_the_grace_time(harness):
     """A gap in the states shorter than the grace time (an overrun) is no outage: no stop,
     no ERROR, no transient restart; the commands go on with the next state."""
