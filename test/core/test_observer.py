@@ -55,21 +55,26 @@ def test_adaptive_gain_bounded_with_paper_l0_at_10ms():
     assert np.all(np.max(errs[-100:], axis=0) < BOUND)
 
 
+def one_call_and_general(eta_dot, seed):
+    """The nominal vehicle of the default settings, a random generator, and two observers with
+    its gains reset at ``eta_dot``: one for the one-call path, one for ``step``."""
+    from auv_ppsmc.core.vehicle import Vehicle
+    settings = config.load_settings()
+    gains = ObserverGains.from_settings(settings)
+    one_call, general = Aftsmdo(gains), Aftsmdo(gains)
+    one_call.reset(eta_dot)
+    general.reset(eta_dot)
+    return Vehicle.nominal(settings), np.random.default_rng(seed), one_call, general
+
+
 def test_step_measured_is_step_with_the_nodes_conversions():
     """The observer node's real-time one-call path (eta_dot = J nu and f0 in the kernel, the
     estimate as a body force) follows step fed by the Python conversions over 300 ticks of
     varying length, to rounding (J nu is summed in another order than J's product)."""
     from auv_ppsmc.core import frames
-    from auv_ppsmc.core.vehicle import Vehicle
-    settings = config.load_settings()
-    vehicle = Vehicle.nominal(settings)
-    gains = ObserverGains.from_settings(settings)
-    rng = np.random.default_rng(7)
-    one_call, general = Aftsmdo(gains), Aftsmdo(gains)
     eta, nu = np.array([0.0, 0, 0, 0.1, 0.05, 0.3]), np.array([0.5, 0.1, 0, 0, 0, 0.05])
     eta_dot = np.einsum('ij,j->i', frames.jacobian(eta), nu)
-    one_call.reset(eta_dot)
-    general.reset(eta_dot)
+    vehicle, rng, one_call, general = one_call_and_general(eta_dot, seed=7)
     worst = 0.0
     for k in range(300):
         dt = 0.01 + rng.uniform(-5e-4, 5e-4)
@@ -96,16 +101,9 @@ def test_step_measured_with_a_given_eta_dot_is_step_bit_for_bit():
     """Rows ESTIMATED (the observer node with the state estimator, real time): the kernel
     takes the sixth row as eta_dot; the estimate, its body force and the whole state equal
     step fed the same eta_dot and the Python f0 and force, bit for bit, over 300 ticks."""
-    from auv_ppsmc.core.vehicle import Vehicle
-    settings = config.load_settings()
-    vehicle = Vehicle.nominal(settings)
-    gains = ObserverGains.from_settings(settings)
-    rng = np.random.default_rng(11)
-    one_call, general = Aftsmdo(gains), Aftsmdo(gains)
     eta, nu = np.array([0.0, 0, 0, 0.1, 0.05, 0.3]), np.array([0.5, 0.1, 0, 0, 0, 0.05])
-    eta_dot = rng.normal(0, 0.3, 6)
-    one_call.reset(eta_dot)
-    general.reset(eta_dot)
+    eta_dot = np.random.default_rng(12).normal(0, 0.3, 6)
+    vehicle, rng, one_call, general = one_call_and_general(eta_dot, seed=11)
     for k in range(300):
         dt = 0.01 + rng.uniform(-5e-4, 5e-4)
         tau = 20 * np.sin(0.1 * k + np.arange(6))
