@@ -65,9 +65,10 @@ TYPES = {
     '/auv/controller/sliding': Float64MultiArray, '/auv/thrusters/command': Float64MultiArray,
     '/auv/wrench_achieved': WrenchStamped, '/auv/thrusters/saturation': Float64,
 }
-#: --estimator: the observer's state estimate (and what the controller takes instead).
-ESTIMATE_TYPES = {'/auv/state_estimate/pose': PoseStamped,
-                  '/auv/state_estimate/twist': TwistStamped}
+#: --estimator: the observer's state estimate, by the measured state the controller then no
+#: longer takes.
+ESTIMATE_OF = {'/auv/pose': '/auv/state_estimate/pose',
+               '/auv/twist': '/auv/state_estimate/twist'}
 ANALYSIS = ('/auv/sim/true_disturbance', '/auv/observer/state', '/auv/controller/sliding',
             '/auv/thrusters/saturation')
 ARRAY_SIZES = {'/auv/sim/state': 12, '/auv/observer/state': 48, '/auv/controller/sliding': 66,
@@ -101,11 +102,11 @@ ROLES = {
 def estimator_shape():
     """--estimator: TYPES with the state estimate, ROLES with the observer publishing it and
     the controller taking it (triggered by its twist)."""
-    TYPES.update(ESTIMATE_TYPES)
+    TYPES.update({estimate: TYPES[measured] for measured, estimate in ESTIMATE_OF.items()})
     inputs, trigger, outputs = ROLES['observer']
-    ROLES['observer'] = (inputs, trigger, tuple(ESTIMATE_TYPES) + outputs)
-    inputs, _, outputs = ROLES['controller']
-    ROLES['controller'] = (tuple(ESTIMATE_TYPES) + inputs[2:], '/auv/state_estimate/twist',
+    ROLES['observer'] = (inputs, trigger, tuple(ESTIMATE_OF.values()) + outputs)
+    inputs, trigger, outputs = ROLES['controller']
+    ROLES['controller'] = (tuple(ESTIMATE_OF.get(t, t) for t in inputs), ESTIMATE_OF[trigger],
                            outputs)
     ROLES['recorder'] = (tuple(TYPES), None, ())
 
