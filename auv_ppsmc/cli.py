@@ -274,6 +274,8 @@ def cmd_launch(args):
         raise ConfigError('--late-timeout-periods must be >= 0')
     if not 0 <= args.realtime_priority <= 99:
         raise ConfigError('--realtime-priority must be 0 (off) to 99')
+    if args.cpu_latency_us < -1:
+        raise ConfigError('--cpu-latency-us must be -1 (no request) or >= 0')
     if args.analysis_period_ticks is not None and args.analysis_period_ticks < 0:
         raise ConfigError('--analysis-period-ticks must be >= 0')
     node_parameters = {k: float(v) for k, v in (
@@ -286,7 +288,7 @@ def cmd_launch(args):
                     respawn=args.respawn, respawn_delay=args.respawn_delay,
                     node_parameters=node_parameters, compose=args.compose,
                     realtime_priority=0 if args.no_realtime_priority else args.realtime_priority,
-                    progress=True)
+                    cpu_latency_us=args.cpu_latency_us, progress=True)
     if os.path.isdir(result.bag_path):
         _write_json(os.path.join(result.bag_path, 'launch.json'), {
             'wall_time_s': result.run_wall_time_s, 'launch_wall_time_s': result.wall_time_s,
@@ -478,6 +480,11 @@ def build_parser():
                          '50; 0 = off)')
     la.add_argument('--no-realtime-priority', action='store_true',
                     help='--real-time: leave every node on the normal scheduler')
+    la.add_argument('--cpu-latency-us', type=int, default=0, metavar='US',
+                    help='--real-time: while the control chain runs, ask that no CPU take '
+                         'longer than US to wake from idle (/dev/cpu_dma_latency, where '
+                         'permitted; default 0: idle CPUs poll, which costs power; -1 = no '
+                         'request)')
     la.add_argument('--analysis-period-ticks', type=int, metavar='N',
                     help='--real-time: publish the analysis topics (sliding, observer state, '
                          'saturation, true disturbance) every N ticks (default 10; 0 = never)')

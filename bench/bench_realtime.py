@@ -28,6 +28,8 @@ Usage::
 
 ``--beside-tree DIR`` runs DIR's product (compile its kernels first: ``python -m
 auv_ppsmc.core.warm`` there) and this tree's at the same time on their own domains.
+``--cpu-latency-us`` (default 0, the launcher's): the CPU wake-up latency request, held by
+this script for the whole run, so that the floor and the product run on the same setting.
 """
 
 import argparse
@@ -49,6 +51,7 @@ sys.path.insert(0, str(REPO / 'test'))            # the test tooling
 
 from auv_ppsmc.nodes.recorder import DEFAULT_POLL_PERIOD  # noqa: E402
 from auv_ppsmc.ros import graph  # noqa: E402
+from auv_ppsmc.ros.node_util import CpuLatencyRequest  # noqa: E402
 from auv_ppsmc.ros.transport import realtime_environment  # noqa: E402
 from tooling.procs import pids_with, plant_started  # noqa: E402
 from bench_graph import sleep_loop_jitter  # noqa: E402 (bench/ is the script's folder)
@@ -287,7 +290,7 @@ def run_product(config, warmup, window, work, overrides=(), launch_options=None,
 
 
 def run_side_by_side(config, options, warmup, window, windows, work, domain, overrides=(),
-                     transport=True, threads=False):
+                     transport=True, threads=False, launch_options=None):
     """The floor (the no-op chain with ``options``) and the product at the same time, on their
     own domains, sampled in the same windows: the same machine state for both, whatever the
     machine does meanwhile. Returns the product's result with a ratio per window."""
@@ -296,7 +299,7 @@ def run_side_by_side(config, options, warmup, window, windows, work, domain, ove
         time.sleep(2.0)
         product = run_product(config, warmup, window, work, overrides,
                               beside={r: p.pid for r, p in procs.items()}, windows=windows,
-                              threads=threads)
+                              threads=threads, launch_options=launch_options)
     finally:
         counters = stop_floor(procs)
     product['floor_options'] = options
@@ -341,7 +344,7 @@ def node_pids(launcher_pid):
 
 
 def run_beside_tree(tree, config, warmup, window, windows, work, domain, overrides=(),
-                    threads=False):
+                    threads=False, launch_options=None):
     """The product of another source tree ``tree`` (a worktree of another commit) launched in
     real time on its own domain, and this tree's product beside it, sampled in the same
     windows: an A/B of two commits in the same machine state. Ratio: this tree / ``tree``."""
@@ -364,7 +367,7 @@ def run_beside_tree(tree, config, warmup, window, windows, work, domain, overrid
         time.sleep(2.0)
         pids = node_pids(launcher.pid)
         product = run_product(config, warmup, window, work, overrides, beside=pids,
-                              windows=windows, threads=threads)
+                              windows=windows, threads=threads, launch_options=launch_options)
     finally:
         graph.interrupt(launcher, timeout=30)
         log.close()
@@ -430,15 +433,27 @@ def main(argv=None):
     parser.add_argument('--threads', action='store_true',
                         help='--side-by-side and --beside-tree: also CPU per tick of each '
                              "process's thread groups (main, dds.udp, ...), both sides")
+    parser.add_argument('--cpu-latency-us', type=int, default=graph.CPU_LATENCY_US,
+                        metavar='US',
+                        help='the CPU wake-up latency this script asks for the whole run '
+                             '(sleep loop, floors and product alike) and the product asks '
+                             "itself (default: the launcher's, 0; -1: no request)")
     parser.add_argument('--json', help='write the numbers here')
     args = parser.parse_args(argv)
     args.config = args.config or [str(REPO / 'config' / 'default.yaml')]
+    held = CpuLatencyRequest(args.cpu_latency_us)     # the same machine setting for every run
+    if held.problem:
+        print(f'bench_realtime: {held.problem}', file=sys.stderr)
     results_transport = 'default' if args.floor_default_transport else 'loopback-udp'
     lo, hi = graph.domain_range()
     domain = lo + os.getpid() % (hi - lo + 1)
     work = tempfile.mkdtemp(prefix='bench_realtime_')
-    results = {'machine': {'load_avg': os.getloadavg(), 'cpus': os.cpu_count()},
+    results = {'machine': {'load_avg': os.getloadavg(), 'cpus': os.cpu_count(),
+                           'cpu_latency_us': args.cpu_latency_us if held.held else -1},
                'floor_transport': results_transport}
+    options = {'cpu_latency_us': args.cpu_latency_us}
+    if args.realtime_priority is not None:
+        options['realtime_priority'] = args.realtime_priority
     if args.sleep_loop > 0:
         results['sleep_loop'] = sleep_loop_jitter(args.sleep_loop)
     if not args.skip_floor:
@@ -446,20 +461,19 @@ def main(argv=None):
             results[f'floor {name}'] = run_floor(FLOORS[name], args.warmup, args.window, domain,
                                                  transport=not args.floor_default_transport)
     if not args.skip_product:
-        options = ({} if args.realtime_priority is None
-                   else {'realtime_priority': args.realtime_priority})
         results['product'] = run_product(args.config, args.warmup, args.window, work, args.set,
                                          launch_options=options)
     if args.side_by_side:
         results['side_by_side'] = run_side_by_side(
             args.config, FLOORS[args.side_by_side], args.warmup, args.window, args.windows,
             Path(work) / 'side', domain + 1 if domain + 1 <= hi else lo, args.set,
-            transport=not args.floor_default_transport, threads=args.threads)
+            transport=not args.floor_default_transport, threads=args.threads,
+            launch_options=options)
     if args.beside_tree:
         results['beside_tree'] = run_beside_tree(
             args.beside_tree, args.config, args.warmup, args.window, args.windows,
             Path(work) / 'ab', domain + 2 if domain + 2 <= hi else lo, args.set,
-            threads=args.threads)
+            threads=args.threads, launch_options=options)
     results['machine']['load_avg_after'] = os.getloadavg()
     print(table(results))
     side = results.get('side_by_side')

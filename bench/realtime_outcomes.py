@@ -7,7 +7,8 @@ config/vehicle.yaml + config/sensors_typical.yaml; ``bluerov2``: config/bluerov2
 real-time launches of ``--duration`` s with the recorder on
 (``auv_ppsmc.ros.graph.launch(real_time=True)``, the launcher's defaults: SCHED_FIFO for the
 control chain, its transport settings), each reported from its bag (``auv_ppsmc.analysis.bag_run``)
-and its nodes' final ``/diagnostics``:
+and its nodes' final ``/diagnostics``; ``--cpu-latency-us`` (default the launcher's, 0): the
+CPU wake-up latency request, held by this script for the whole run and asked by the graph:
 
 * funnels held on the true state, max |e| after T_a (per axis), energy, thrust variation;
 * plant_sim ``missed_periods``, state-to-thrust ``latency_ms_p50/p99``, timer ``jitter_ms_p99``;
@@ -119,11 +120,12 @@ def _value(statuses, node, key):
         return None
 
 
-def one_run(paths, duration, work):
+def one_run(paths, duration, work, cpu_latency_us=None):
     from auv_ppsmc.analysis.bag_run import bag_metrics, settings_for_bag
     from auv_ppsmc.ros import graph
+    options = {} if cpu_latency_us is None else {'cpu_latency_us': cpu_latency_us}
     result = graph.launch(paths, duration=duration, bag_dir=work / 'bag', run_dir=work / 'run',
-                          real_time=True, report=False)
+                          real_time=True, report=False, **options)
     out = {'exit_status': result.exit_status, 'ticks': result.ticks, 'reason': result.reason}
     if result.exit_status != 0:
         return out
@@ -141,6 +143,7 @@ def one_run(paths, duration, work):
         'resets': _value(s, 'controller', 'resets'),
         'stale_events': _value(s, 'controller', 'stale_events') or 0.0,
         'realtime_priority': _value(s, 'controller', 'realtime_priority'),
+        'cpu_latency_us': _value(s, 'controller', 'cpu_latency_us'),
         'thrust_rate_hz': thrust_rate(str(work / 'bag')),
         'first_command_ms': first_command_ms(str(work / 'bag')),
     })
@@ -196,6 +199,10 @@ def markdown(results):
             f'{s["jitter_ms_p99_max"]:.3f} | {s["thrust_rate_hz_min"]:.2f} | '
             f'{s["first_command_ms_max"]:.1f} | '
             f'{floor["plain"]["p99"]:.3f} / {floor["fifo"]["p99"]:.3f} |')
+    latency = results.get('cpu_latency_us')
+    if latency is not None:
+        rows.append('\nCPU wake-up latency asked for the whole run: '
+                    + (f'{latency} us' if latency >= 0 else 'none'))
     for i, r in enumerate(results.get('restarts', [])):
         parts = [f'{n}: back inside sigma_a {r[n]["inside_sigma_after_return_s"]} s after '
                  f'its return (T_a {r[n]["t_a_s"]} s), commands again '
@@ -212,11 +219,21 @@ def main(argv=None):
     parser.add_argument('--restarts', type=int, default=3)
     parser.add_argument('--configs', default='default,vehicle')
     parser.add_argument('--loads', default='idle,busy')
+    parser.add_argument('--cpu-latency-us', type=int, default=None, metavar='US',
+                        help='the CPU wake-up latency asked for the whole run (the sleep-loop '
+                             "floor and the graph alike; default: the launcher's, 0; -1: none)")
     parser.add_argument('--json')
     args = parser.parse_args(argv)
+    from auv_ppsmc.ros.graph import CPU_LATENCY_US
+    from auv_ppsmc.ros.node_util import CpuLatencyRequest
+    latency = CPU_LATENCY_US if args.cpu_latency_us is None else args.cpu_latency_us
+    held = CpuLatencyRequest(latency)             # the same machine setting for every run
+    if held.problem:
+        print(f'realtime_outcomes: {held.problem}', file=sys.stderr)
     work = Path(tempfile.mkdtemp(prefix='realtime_outcomes_'))
     results = {'date': time.strftime('%Y-%m-%d %H:%M'), 'cpus': os.cpu_count(),
-               'load_avg_before': os.getloadavg(), 'floor': {}, 'cases': {}}
+               'load_avg_before': os.getloadavg(),
+               'cpu_latency_us': latency if held.held else -1, 'floor': {}, 'cases': {}}
     loads = args.loads.split(',')
     for kind in loads:
         with load(kind):
@@ -226,7 +243,8 @@ def main(argv=None):
             runs = []
             for i in range(args.runs):
                 with load(kind):
-                    r = one_run(CONFIGS[config], args.duration, work / f'{config}_{kind}_{i}')
+                    r = one_run(CONFIGS[config], args.duration, work / f'{config}_{kind}_{i}',
+                                latency)
                 print(json.dumps({'case': f'{config}/{kind}', 'run': i, **r}), flush=True)
                 runs.append(r)
             results['cases'][f'{config}/{kind}'] = {'runs': runs, 'summary': summary(runs)}

@@ -23,7 +23,10 @@ Arguments (``name:=value``):
   ``udpin:0.0.0.0:14550``);
 * ``realtime_priority``: real time only (``use_sim_time:=false``): the SCHED_FIFO priority
   (with locked memory) of plant_sim, observer, controller and allocator (default 50, ``0`` =
-  the normal scheduler; a node the system refuses it WARNs once and runs on). Real time also
+  the normal scheduler; a node the system refuses it WARNs once and runs on);
+* ``cpu_latency_us``: real time only: the CPU wake-up latency (µs) those nodes ask while they
+  run (``/dev/cpu_dma_latency``; default 0: idle CPUs poll rather than sleep, which costs
+  power; ``-1`` = no request; refused: one WARN, the node runs on). Real time also
   gives every node UDP transports, no shared memory, unless ``FASTDDS_BUILTIN_TRANSPORTS`` or
   a Fast DDS profiles file is set: ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, or with
   ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` a loopback-only UDP profile written to the
@@ -59,6 +62,8 @@ ARGUMENTS = (
     ('driver', '', 'Vehicle driver to start: bluerov2, or package/executable (needs '
                    'plant_sim:=false).'),
     ('realtime_priority', '50', 'Real time: SCHED_FIFO priority of the control chain (0: off).'),
+    ('cpu_latency_us', '0', 'Real time: CPU wake-up latency (us) the control chain asks '
+     '(-1: no request).'),
     ('mavlink_url', 'udpin:0.0.0.0:14550', 'The bluerov2 driver\'s pymavlink connection.'),
 )
 #: This package's BlueROV2 driver (``driver:=bluerov2``) and its default MAVLink connection.
@@ -89,7 +94,8 @@ def _flag(name, text):
 
 
 def node_list(config, use_sim_time='true', bag='runs/sim', record='true', plant_sim='true',
-              driver='', realtime_priority='50', mavlink_url=MAVLINK_URL, environ=None):
+              driver='', realtime_priority='50', mavlink_url=MAVLINK_URL, environ=None,
+              cpu_latency_us='0'):
     """The nodes to start, from the launch arguments (strings, as ros2 launch passes them):
     a list of keyword arguments of ``launch_ros.actions.Node``, in start order."""
     sim_time, recording, with_plant = (_flag('use_sim_time', use_sim_time),
@@ -108,6 +114,17 @@ def node_list(config, use_sim_time='true', bag='runs/sim', record='true', plant_
         raise ValueError(f'realtime_priority:={realtime_priority!r}: an integer 0-99') from None
     if not 0 <= priority <= 99:
         raise ValueError(f'realtime_priority:={priority}: 0 (off) to 99')
+    try:
+        latency = int(str(cpu_latency_us).strip())
+    except ValueError:
+        raise ValueError(f'cpu_latency_us:={cpu_latency_us!r}: an integer >= -1') from None
+    if latency < -1:
+        raise ValueError(f'cpu_latency_us:={latency}: -1 (no request) or >= 0')
+    chain = {}                           # the control chain's real-time parameters
+    if not sim_time and priority:
+        chain['realtime.priority'] = priority
+    if not sim_time and latency >= 0:
+        chain['realtime.cpu_latency_us'] = latency
     environ = os.environ if environ is None else environ
     env = {} if sim_time else realtime_environment(environ, tempfile.gettempdir())
     common = {'use_sim_time': sim_time, 'wait_for': wait_for}
@@ -119,14 +136,12 @@ def node_list(config, use_sim_time='true', bag='runs/sim', record='true', plant_
         if name == 'recorder':
             parameters = [{'use_sim_time': sim_time, 'bag_path': bag,
                            'topics': _recorder_topics(), 'discover_prefix': '/auv/'}]
-        elif name in CONTROL_CHAIN and not sim_time and priority:
-            parameters = [config, dict(common, **{'realtime.priority': priority})]
+        elif name in CONTROL_CHAIN and chain:
+            parameters = [config, dict(common, **chain)]
         nodes.append(_with_env({'package': PACKAGE, 'executable': name, 'name': name,
                                 'output': 'screen', 'parameters': parameters}, env))
     if driver == 'bluerov2':
-        params = dict(common, mavlink_url=mavlink_url)
-        if not sim_time and priority:
-            params['realtime.priority'] = priority          # the driver's side of the chain
+        params = dict(common, mavlink_url=mavlink_url, **chain)   # the driver's side of the chain
         nodes.append(_with_env({'package': PACKAGE, 'executable': BLUEROV2_DRIVER,
                                 'name': BLUEROV2_DRIVER, 'output': 'screen',
                                 'parameters': [config, params]}, env))

@@ -96,12 +96,15 @@ NODE_PARAMETERS = ('stale_timeout_periods', 'late_timeout_periods', 'analysis_pe
 CONTROL_CHAIN = ('plant_sim', 'observer', 'controller', 'allocator')
 #: SCHED_FIFO priority of the control chain in real time (ros2_control's default, 50).
 REALTIME_PRIORITY = 50
+#: CPU wake-up latency (us) the control chain asks in real time (0: idle CPUs poll; -1: none).
+CPU_LATENCY_US = 0
 
 
 def graph_parameters(bag_dir, lockstep, nodes=START_ORDER, node_parameters=None,
-                     realtime_priority=0):
+                     realtime_priority=0, cpu_latency_us=-1):
     """The ROS-only parameters of the graph, as ``{section: {name: value}}``;
-    ``realtime_priority`` > 0 asks SCHED_FIFO for the :data:`CONTROL_CHAIN`."""
+    ``realtime_priority`` > 0 asks SCHED_FIFO for the :data:`CONTROL_CHAIN`,
+    ``cpu_latency_us`` >= 0 the CPU wake-up latency (held by each node of the chain)."""
     extra = dict(node_parameters or {})
     unknown = sorted(set(extra) - set(NODE_PARAMETERS))
     if unknown:
@@ -112,9 +115,14 @@ def graph_parameters(bag_dir, lockstep, nodes=START_ORDER, node_parameters=None,
                      'topics': topics.recorder_topics() + ['/rosout', '/parameter_events'],
                      'discover': True, 'discover_prefix': '/auv/'},
     }
-    if realtime_priority:
-        for name in CONTROL_CHAIN:
-            sections[name] = {'realtime.priority': int(realtime_priority)}
+    for name in CONTROL_CHAIN:
+        chain = {}
+        if realtime_priority:
+            chain['realtime.priority'] = int(realtime_priority)
+        if cpu_latency_us is not None and cpu_latency_us >= 0:
+            chain['realtime.cpu_latency_us'] = int(cpu_latency_us)
+        if chain:
+            sections[name] = chain
     return sections
 
 
@@ -295,7 +303,9 @@ class LaunchOptions:
     :data:`RESPAWNABLE` started again ``respawn_delay`` s after they exit; ``node_parameters``:
     values of :data:`NODE_PARAMETERS` for every node; ``compose``: the six nodes in one
     process (``auv_ppsmc.nodes.container``; not with ``respawn``); ``realtime_priority``: real
-    time only, SCHED_FIFO priority of the :data:`CONTROL_CHAIN` (0 = off).
+    time only, SCHED_FIFO priority of the :data:`CONTROL_CHAIN` (0 = off);
+    ``cpu_latency_us``: real time only, the CPU wake-up latency the chain asks while it runs
+    (-1 = no request; :class:`auv_ppsmc.ros.node_util.CpuLatencyRequest`).
     """
 
     config_paths: tuple = ()
@@ -318,6 +328,7 @@ class LaunchOptions:
     node_parameters: dict = None
     compose: bool = False
     realtime_priority: int = REALTIME_PRIORITY
+    cpu_latency_us: int = CPU_LATENCY_US
 
 
 class Launcher:
@@ -346,7 +357,8 @@ class Launcher:
                             header='Complete configuration of this run (auv_ppsmc.ros.graph).')
         write_graph_yaml(self.graph_yaml, graph_parameters(
             self.bag_dir, self.lockstep, node_parameters=o.node_parameters,
-            realtime_priority=0 if self.lockstep or o.compose else o.realtime_priority))
+            realtime_priority=0 if self.lockstep or o.compose else o.realtime_priority,
+            cpu_latency_us=-1 if self.lockstep or o.compose else o.cpu_latency_us))
         self.log_dir = self.run_dir / 'log'
         self.log_dir.mkdir(exist_ok=True)
         d = settings['duration_s']

@@ -5,8 +5,8 @@ In: the node's schema groups (``auv_ppsmc.config``) and its subscriptions (raw C
 ``/diagnostics`` status, the start barrier. Parameters of every node, besides its schema groups
 and ``input.*``: ``lockstep``, ``wait_for``, ``stale_timeout_periods`` (the grace time),
 ``late_timeout_periods``, ``analysis_period_ticks``, ``realtime.priority``,
-``realtime.lock_memory`` (see :class:`GraphNode`). Why each is as it is: docs/node_graph.md and
-docs/realtime.md.
+``realtime.lock_memory``, ``realtime.cpu_latency_us`` (see :class:`GraphNode`). Why each is as
+it is: docs/node_graph.md and docs/realtime.md.
 """
 
 import math
@@ -21,8 +21,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from auv_ppsmc.ros import validate, wire
 from auv_ppsmc.ros.durations import DurationHistogram
-from auv_ppsmc.ros.node_util import (apply_realtime, Diagnostics, PolledSubscription,
-                                     SHUTDOWN_RACE)
+from auv_ppsmc.ros.node_util import (apply_realtime, CpuLatencyRequest, Diagnostics,
+                                     PolledSubscription, SHUTDOWN_RACE)
 from auv_ppsmc.ros.params import ParameterBinding, SafeParameterService
 from auv_ppsmc.ros.topics import (ANALYSIS, DATA_DEPTH, data_qos, expected_subscribers,
                                   LOCKSTEP_WRITER_DEPTH, name, TOPICS)
@@ -102,8 +102,10 @@ class GraphNode(Node):
       than this by the node's clock when it is handled is late, see :meth:`skip_if_late`: a
       backlog from past the grace time is not acted on, a merely late newest input is),
       ``analysis_period_ticks`` (real time: the :data:`ANALYSIS` topics every N ticks, 0 =
-      never) and ``realtime.priority`` / ``realtime.lock_memory`` (SCHED_FIFO priority, 0 =
-      off, and mlockall; :func:`auv_ppsmc.ros.node_util.apply_realtime`);
+      never), ``realtime.priority`` / ``realtime.lock_memory`` (SCHED_FIFO priority, 0 =
+      off, and mlockall; :func:`auv_ppsmc.ros.node_util.apply_realtime`) and
+      ``realtime.cpu_latency_us`` (the machine's CPU wake-up latency asked while the node
+      lives, -1 = no request; :class:`auv_ppsmc.ros.node_util.CpuLatencyRequest`);
     * one ``/diagnostics`` status with counters ``published.<topic>``, ``received.<topic>``,
       ``dropped.<topic>``, ``dropped.<reason>``, the level of the worst active fault
       (published at once when the level changes) and, in real time, the node's latency from
@@ -193,14 +195,26 @@ class GraphNode(Node):
 
     def _start_realtime(self):
         """``realtime.priority`` > 0: SCHED_FIFO for every thread of the process (and mlockall
-        with ``realtime.lock_memory``); one WARN when the system refuses, and the node runs on."""
+        with ``realtime.lock_memory``); ``realtime.cpu_latency_us`` >= 0: the CPU wake-up
+        latency request, held until the node is destroyed; one WARN for each the system
+        refuses, and the node runs on."""
         priority = int(self.declare_parameter('realtime.priority', 0, _describe(
             'SCHED_FIFO priority of this process (1-99; 0 = the normal scheduler).',
             True)).value)
         lock = bool(self.declare_parameter('realtime.lock_memory', True, _describe(
             'With realtime.priority: lock the memory of the process (mlockall).', True)).value)
+        latency = int(self.declare_parameter('realtime.cpu_latency_us', -1, _describe(
+            'While this node lives, ask that no CPU take longer than this (us) to wake from '
+            'idle (/dev/cpu_dma_latency; 0: idle CPUs poll; -1: no request).', True)).value)
         if not 0 <= priority <= 99:
             raise ValueError(f'realtime.priority = {priority}: must be 0 (off) to 99')
+        if latency < -1:
+            raise ValueError(f'realtime.cpu_latency_us = {latency}: must be -1 (off) or >= 0')
+        self.cpu_latency = CpuLatencyRequest(latency)
+        self.diag.set_value('cpu_latency_us', latency if self.cpu_latency.held else -1)
+        if self.cpu_latency.problem:
+            self.get_logger().warn(self.cpu_latency.problem)
+            self.diag.set_value('cpu_latency_problem', self.cpu_latency.problem)
         state = apply_realtime(priority, lock)
         self.diag.set_value('realtime_priority', state.priority)
         self.diag.set_value('memory_locked', state.memory_locked)
@@ -422,6 +436,8 @@ class GraphNode(Node):
         self.received_ns = None
 
     def destroy_node(self):
+        if getattr(self, 'cpu_latency', None) is not None:   # None: refused before it was made
+            self.cpu_latency.close()
         polled, self._polled = self._polled, []
         for subscription, _ in polled:
             subscription.destroy()

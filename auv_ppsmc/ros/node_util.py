@@ -332,6 +332,50 @@ def apply_realtime(priority, lock_memory=True):
                          '; '.join(problems) or None)
 
 
+#: The kernel's PM QoS interface for the CPUs' wake-up latency (``Documentation/power/pm_qos``).
+CPU_LATENCY_DEVICE = '/dev/cpu_dma_latency'
+
+
+class CpuLatencyRequest:
+    """A request that no CPU of the machine takes more than ``us`` µs to wake from idle, held
+    while this object is open (the kernel drops it when the file is closed, also when the
+    process dies); 0: idle CPUs poll instead of halting, as cyclictest asks by default.
+
+    Nothing raises: when the system refuses (the device is root's only, or absent), ``held``
+    is False and ``problem`` says why in one line (for a WARN). ``us`` < 0 requests nothing.
+    Why and what it costs (idle CPUs spin: power): docs/realtime.md.
+    """
+
+    def __init__(self, us, device=CPU_LATENCY_DEVICE):
+        self.us, self.fd, self.problem = int(us), None, None
+        if self.us < 0:
+            return
+        try:
+            fd = os.open(device, os.O_WRONLY | os.O_CLOEXEC)
+        except OSError as exc:
+            self.problem = (f'CPU wake-up latency {self.us} us not requested ({device}: '
+                            f'{exc.strerror}): idle CPUs may sleep deeply between ticks '
+                            '(needs root or write access to the device)')
+            return
+        try:
+            os.write(fd, self.us.to_bytes(4, sys.byteorder, signed=True))
+        except OSError as exc:
+            os.close(fd)
+            self.problem = f'CPU wake-up latency {self.us} us refused ({exc.strerror})'
+            return
+        self.fd = fd
+
+    @property
+    def held(self):
+        return self.fd is not None
+
+    def close(self):
+        """Drop the request (idempotent)."""
+        fd, self.fd = self.fd, None
+        if fd is not None:
+            os.close(fd)
+
+
 def _level_byte(level):
     """DiagnosticStatus levels are bytes in Jazzy; accept ints too."""
     return bytes([level]) if isinstance(level, int) else bytes(level)

@@ -64,7 +64,8 @@ def test_launch_refuses_a_non_empty_bag_folder(tmp_path, capsys):
 
 
 @pytest.mark.parametrize('flag, value', [('--stale-timeout-periods', '0'),
-                                         ('--late-timeout-periods', '-1')])
+                                         ('--late-timeout-periods', '-1'),
+                                         ('--cpu-latency-us', '-2')])
 def test_launch_refuses_a_bad_node_timeout(tmp_path, capsys, flag, value):
     assert cli.main(['launch', '--bag', str(tmp_path / 'b'), '--duration', '1', flag,
                      value]) == 2
@@ -82,6 +83,18 @@ def test_node_timeouts_reach_every_node_through_the_graph_file(tmp_path):
     assert every['stale_timeout_periods'] == 10.0 and every['late_timeout_periods'] == 0.0
     with pytest.raises(ValueError, match='unknown node parameters'):
         graph_parameters(tmp_path / 'bag', False, node_parameters={'rate_hz': 5.0})
+
+
+def test_the_real_time_settings_reach_the_control_chain_only(tmp_path):
+    from auv_ppsmc.ros.graph import CONTROL_CHAIN, graph_parameters
+    sections = graph_parameters(tmp_path / 'bag', False, realtime_priority=50, cpu_latency_us=0)
+    assert set(sections) == {'/**', 'recorder', *CONTROL_CHAIN}
+    for name in CONTROL_CHAIN:
+        assert sections[name] == {'realtime.priority': 50, 'realtime.cpu_latency_us': 0}
+    sections = graph_parameters(tmp_path / 'bag', False, realtime_priority=0, cpu_latency_us=10)
+    assert all(sections[name] == {'realtime.cpu_latency_us': 10} for name in CONTROL_CHAIN)
+    sections = graph_parameters(tmp_path / 'bag', False, realtime_priority=0, cpu_latency_us=-1)
+    assert set(sections) == {'/**', 'recorder'}
 
 
 @pytest.mark.timeout(240)

@@ -72,17 +72,28 @@ def test_node_list_follows_the_launch_arguments():
     assert [n['name'] for n in nodes] == list(topics.NODES)
     assert nodes[0]['parameters'][1] == {'use_sim_time': False,
                                          'wait_for': ','.join(topics.NODES)}
-    # real time: SCHED_FIFO for the control chain, UDP transports for every node
+    # real time: SCHED_FIFO and the CPU wake-up latency for the control chain, UDP
+    # transports for every node
     for node in nodes:
-        priority = node['parameters'][1].get('realtime.priority')
-        assert priority == (50 if node['name'] in module.CONTROL_CHAIN else None)
+        chain = node['name'] in module.CONTROL_CHAIN
+        assert node['parameters'][1].get('realtime.priority') == (50 if chain else None)
+        assert node['parameters'][1].get('realtime.cpu_latency_us') == (0 if chain else None)
         assert node['additional_env'] == {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
     nodes = module.node_list('/c.yaml', use_sim_time='false', realtime_priority='0',
-                             environ={'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'})
+                             cpu_latency_us='-1', environ={'FASTDDS_BUILTIN_TRANSPORTS': 'SHM'})
     assert all('realtime.priority' not in n['parameters'][-1] and 'additional_env' not in n
+               and 'realtime.cpu_latency_us' not in n['parameters'][-1]
                for n in nodes)                              # off, and the user's transports
+    nodes = module.node_list('/c.yaml', use_sim_time='false', cpu_latency_us='20', environ={})
+    assert [n['parameters'][-1].get('realtime.cpu_latency_us') for n in nodes] == [
+        20 if n['name'] in module.CONTROL_CHAIN else None for n in nodes]
+    assert all('realtime.cpu_latency_us' not in n['parameters'][-1]
+               for n in module.node_list('/c.yaml', cpu_latency_us='0'))   # lock-step: none
     with pytest.raises(ValueError, match='realtime_priority'):
         module.node_list('/c.yaml', use_sim_time='false', realtime_priority='100')
+    for bad in ('-2', 'low'):
+        with pytest.raises(ValueError, match='cpu_latency_us'):
+            module.node_list('/c.yaml', use_sim_time='false', cpu_latency_us=bad)
     # A vehicle driver in plant_sim's place (the BlueROV2 driver, or any package's).
     nodes = module.node_list('/c.yaml', use_sim_time='false', plant_sim='false',
                              driver='my_vehicle/driver', realtime_priority='0')
@@ -97,6 +108,7 @@ def test_node_list_follows_the_launch_arguments():
     assert driver['executable'] == driver['name'] == 'bluerov2_driver'
     params = driver['parameters'][1]
     assert params['mavlink_url'] == 'udpin:127.0.0.1:9' and params['realtime.priority'] == 50
+    assert params['realtime.cpu_latency_us'] == 0
     assert all(n['parameters'][-1].get('wait_for', 'bluerov2_driver').endswith(
         'bluerov2_driver') for n in nodes if n['name'] != 'recorder')
     assert module.node_list('/c.yaml', driver='none') == module.node_list('/c.yaml')
@@ -140,7 +152,7 @@ def test_launch_description_declares_the_arguments_and_starts_node_list(monkeypa
     assert declared == {'config': '/opt/share/auv_ppsmc/config/default.yaml',
                         'use_sim_time': 'true', 'bag': 'runs/sim', 'record': 'true',
                         'plant_sim': 'true', 'driver': '', 'realtime_priority': '50',
-                        'mavlink_url': 'udpin:0.0.0.0:14550'}
+                        'cpu_latency_us': '0', 'mavlink_url': 'udpin:0.0.0.0:14550'}
     given = dict(declared, bag='runs/b', plant_sim='false', driver='auv_ppsmc/my_driver')
     context = types.SimpleNamespace(launch_configurations=given)
     made = actions[-1].kwargs['function'](context)
