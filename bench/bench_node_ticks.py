@@ -20,7 +20,7 @@ Usage::
 
     python bench/bench_node_ticks.py [--ticks 1000] [--nodes controller,observer]
         [--config vehicle --config sensors_typical] [--profile 15]
-        [--json bench/results/node_ticks.json]
+        [--cpu-latency-us 0] [--json bench/results/node_ticks.json]
     python bench/bench_node_ticks.py --bytecodes [--nodes ...,recorder]
 
 ``--config`` (repeatable, default ``default``): the parameter files the nodes get (as
@@ -49,6 +49,7 @@ from auv_ppsmc import config  # noqa: E402
 from auv_ppsmc.core.simulate import simulate  # noqa: E402
 from auv_ppsmc.nodes import node_class  # noqa: E402
 from auv_ppsmc.ros.convert import array_bytes, pose_bytes, vec6_bytes  # noqa: E402
+from auv_ppsmc.ros.node_util import CpuLatencyRequest  # noqa: E402
 from auv_ppsmc.ros.topics import name  # noqa: E402
 
 NODES = ('reference', 'observer', 'controller', 'allocator', 'plant_sim')
@@ -262,8 +263,14 @@ def main():
                         help='parameter file (repeatable; a bare name: the packaged one)')
     parser.add_argument('--bytecodes', action='store_true',
                         help='count bytecodes and calls per tick (per poll for the recorder)')
+    parser.add_argument('--cpu-latency-us', type=int, default=-1, metavar='US',
+                        help='hold this CPU wake-up latency request while measuring (what '
+                             '`auv-ppsmc launch --real-time` asks: 0; default -1: none)')
     parser.add_argument('--json')
     args = parser.parse_args()
+    held = CpuLatencyRequest(args.cpu_latency_us)
+    if held.problem:
+        parser.error(held.problem)
     paths = [config.resolve_config(c) for c in args.config or ['default']]
     d = scenario(paths)
     results = {}

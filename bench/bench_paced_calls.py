@@ -10,7 +10,11 @@ and library it touches, whatever its arithmetic (docs/realtime.md "One call per 
 
 Usage::
 
-    python bench/bench_paced_calls.py [--calls 300] [--json bench/results/paced_calls.json]
+    python bench/bench_paced_calls.py [--calls 300] [--cpu-latency-us 0]
+        [--json bench/results/paced_calls.json]
+
+``--cpu-latency-us US``: hold that CPU wake-up latency request while measuring (what
+``auv-ppsmc launch --real-time`` asks; default -1: none, the machine as it idles).
 """
 
 import argparse
@@ -18,10 +22,14 @@ import json
 import os
 from pathlib import Path
 import statistics
+import sys
 import time
 
 import numba
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from auv_ppsmc.ros.node_util import CpuLatencyRequest  # noqa: E402
 
 
 @numba.njit(cache=True)
@@ -73,8 +81,12 @@ def measure(call, wait, n):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--calls', type=int, default=300)
+    parser.add_argument('--cpu-latency-us', type=int, default=-1, metavar='US')
     parser.add_argument('--json')
     args = parser.parse_args()
+    held = CpuLatencyRequest(args.cpu_latency_us)
+    if held.problem:
+        parser.error(held.problem)
     for call in CALLS.values():
         call()                                   # compile / load the kernels first
     results = {name: {w: measure(call, wait, args.calls) for w, wait in WAITS.items()}
@@ -89,6 +101,7 @@ def main():
     if args.json:
         Path(args.json).write_text(json.dumps({
             'date': time.strftime('%Y-%m-%d %H:%M'), 'calls': args.calls,
+            'cpu_latency_us': args.cpu_latency_us,
             'load_avg': os.getloadavg()[0], 'us': results}, indent=2) + '\n')
 
 

@@ -49,29 +49,40 @@ needs_device = pytest.mark.skipif(
            'test_a_refused_request_says_why_and_raises_nothing covers')
 
 
+def _device_open_here():
+    """Whether this process has the device open (the request lives while it has)."""
+    for fd in os.listdir('/proc/self/fd'):
+        try:
+            if os.readlink(f'/proc/self/fd/{fd}') == CPU_LATENCY_DEVICE:
+                return True
+        except OSError:
+            continue                                   # closed meanwhile
+    return False
+
+
 @needs_device
 def test_the_kernel_applies_the_request_while_it_is_held():
-    before = _kernel_value()
+    """While held, the machine's bound is ours (the smallest of all held: another test's
+    graph may hold one too, so after the close only that ours is gone is checked)."""
     request = CpuLatencyRequest(0)
     try:
-        assert request.held and _kernel_value() == 0
+        assert request.held and _kernel_value() == 0 and _device_open_here()
     finally:
         request.close()
-    assert _kernel_value() == before                   # ours dropped (others' may remain)
+    assert not _device_open_here()                     # the kernel drops it with the file
 
 
 @needs_device
 def test_a_node_holds_its_request_while_it_lives(ros_context):
     context, _ = ros_context
-    before = _kernel_value()
     node = ReferenceNode(context=context, parameter_overrides=[
         Parameter('realtime.cpu_latency_us', value=0)])
     try:
         assert node.cpu_latency.held and node.diag.value('cpu_latency_us') == 0
-        assert _kernel_value() == 0
+        assert _kernel_value() == 0 and _device_open_here()
     finally:
         node.destroy_node()
-    assert not node.cpu_latency.held and _kernel_value() == before
+    assert not node.cpu_latency.held and not _device_open_here()
 
 
 def test_a_node_without_the_parameter_asks_nothing_and_a_bad_value_is_refused(ros_context):
