@@ -44,7 +44,7 @@ to ``launch_ros`` through an ``OpaqueFunction``.
 import os
 import tempfile
 
-from auv_ppsmc.ros.names import GRAPH, NODES, RECORDER
+from auv_ppsmc.ros.names import chain_parameters, CONTROL_CHAIN, GRAPH, NODES, RECORDER
 from auv_ppsmc.ros.transport import realtime_environment
 
 PACKAGE = 'auv_ppsmc'
@@ -69,8 +69,6 @@ ARGUMENTS = (
 #: This package's BlueROV2 driver (``driver:=bluerov2``) and its default MAVLink connection.
 BLUEROV2_DRIVER = 'bluerov2_driver'
 MAVLINK_URL = 'udpin:0.0.0.0:14550'
-#: The nodes that get SCHED_FIFO in real time (as auv_ppsmc.ros.graph.CONTROL_CHAIN).
-CONTROL_CHAIN = ('plant_sim', 'observer', 'controller', 'allocator')
 
 
 def _default_config():
@@ -120,11 +118,7 @@ def node_list(config, use_sim_time='true', bag='runs/sim', record='true', plant_
         raise ValueError(f'cpu_latency_us:={cpu_latency_us!r}: an integer >= -1') from None
     if latency < -1:
         raise ValueError(f'cpu_latency_us:={latency}: -1 (no request) or >= 0')
-    chain = {}                           # the control chain's real-time parameters
-    if not sim_time and priority:
-        chain['realtime.priority'] = priority
-    if not sim_time and latency >= 0:
-        chain['realtime.cpu_latency_us'] = latency
+    chain = {} if sim_time else chain_parameters(priority, latency)   # real time only
     environ = os.environ if environ is None else environ
     env = {} if sim_time else realtime_environment(environ, tempfile.gettempdir())
     common = {'use_sim_time': sim_time, 'wait_for': wait_for}

@@ -91,9 +91,9 @@ def _yaml_scalar(value):
 
 #: GraphNode parameters (not in the schema) that :func:`launch` may set for every node.
 NODE_PARAMETERS = ('stale_timeout_periods', 'late_timeout_periods', 'analysis_period_ticks')
-#: The control chain: the processes that get SCHED_FIFO in real time (``realtime_priority``);
-#: the recorder and the reference stay on the normal scheduler.
-CONTROL_CHAIN = ('plant_sim', 'observer', 'controller', 'allocator')
+#: The control chain: the processes that get the real-time settings (``realtime_priority``,
+#: ``cpu_latency_us``); the recorder and the reference stay on the normal scheduler.
+CONTROL_CHAIN = names.CONTROL_CHAIN
 #: SCHED_FIFO priority of the control chain in real time (ros2_control's default, 50).
 REALTIME_PRIORITY = 50
 #: CPU wake-up latency (us) the control chain asks in real time (0: idle CPUs poll; -1: none).
@@ -115,14 +115,9 @@ def graph_parameters(bag_dir, lockstep, nodes=START_ORDER, node_parameters=None,
                      'topics': topics.recorder_topics() + ['/rosout', '/parameter_events'],
                      'discover': True, 'discover_prefix': '/auv/'},
     }
-    for name in CONTROL_CHAIN:
-        chain = {}
-        if realtime_priority:
-            chain['realtime.priority'] = int(realtime_priority)
-        if cpu_latency_us is not None and cpu_latency_us >= 0:
-            chain['realtime.cpu_latency_us'] = int(cpu_latency_us)
-        if chain:
-            sections[name] = chain
+    chain = names.chain_parameters(realtime_priority, cpu_latency_us)
+    if chain:
+        sections.update({name: dict(chain) for name in CONTROL_CHAIN})
     return sections
 
 

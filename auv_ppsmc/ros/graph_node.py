@@ -436,8 +436,7 @@ class GraphNode(Node):
         self.received_ns = None
 
     def destroy_node(self):
-        if getattr(self, 'cpu_latency', None) is not None:   # None: refused before it was made
-            self.cpu_latency.close()
+        self.cpu_latency.close()
         polled, self._polled = self._polled, []
         for subscription, _ in polled:
             subscription.destroy()
